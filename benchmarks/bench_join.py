@@ -21,9 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _harness import measure, write_result  # noqa: E402
 from heritage_survey.camera import CAMERAS  # noqa: E402
 from heritage_survey.frame import LocalFrame  # noqa: E402
-from heritage_survey.join import JoinParams, join_flown  # noqa: E402
+from heritage_survey.flown.join import JoinParams, join_flown  # noqa: E402
 from heritage_survey.plan import plan_cylinder  # noqa: E402
-from heritage_survey.simulate import simulate_flight  # noqa: E402
+from heritage_survey.synthetic.simulate import simulate_flight  # noqa: E402
 from heritage_survey.surfaces import Cylinder  # noqa: E402
 
 

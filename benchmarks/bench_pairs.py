@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _harness import measure, write_result  # noqa: E402
 
 from heritage_survey.camera import CAMERAS  # noqa: E402
-from heritage_survey.pairs import pairs_from_plan, pairs_sequential, pairs_spatial, pairs_summary  # noqa: E402
+from heritage_survey.flown.pairs import pairs_from_plan, pairs_sequential, pairs_spatial, pairs_summary  # noqa: E402
 from heritage_survey.plan import plan_cone, plan_cylinder  # noqa: E402
 from heritage_survey.surfaces import Cone, Cylinder  # noqa: E402
 

@@ -79,7 +79,7 @@ def main(n: int = 10_000_000) -> None:
 
     fit = {}
     try:
-        from heritage_survey.fitting import fit_surface
+        from heritage_survey.surfaces import fit_surface
     except ImportError:  # pragma: no cover - fitting not there yet
         fit_surface = None
     if fit_surface is not None:

@@ -23,13 +23,13 @@ from .frame import LocalFrame, principal_frame
 from .georef import Takeoff, georeference
 from .io.clouds import read_point_cloud, write_point_cloud
 from .io.exif import read_images
-from .join import JoinParams, join_flown
-from .pairs import PairParams, pairs_exhaustive, pairs_from_plan, pairs_sequential, pairs_spatial, pairs_summary
+from .flown.join import JoinParams, join_flown
+from .flown.pairs import PairParams, pairs_exhaustive, pairs_from_plan, pairs_sequential, pairs_spatial, pairs_summary
 from .plan import plan_cone, plan_cylinder, plan_frustum, plan_plane
 from .plan.route import RouteParams, route_plan
 from .safety import Obstacles, SafetySettings, check_plan
 from .segment import SegmentParams, Segmentation, segment_points, segment_structure
-from .simulate import GnssError, simulate_flight
+from .synthetic.simulate import GnssError, simulate_flight
 from .surfaces import Cone, Cylinder, Parsimony, Plane, SurfaceFit, fit_surface
 from .survey import Survey, SurveyParams, plan_survey
 

@@ -129,8 +129,8 @@ def cmd_ingest(a: argparse.Namespace) -> int:
 
 def cmd_pairs(a: argparse.Namespace) -> int:
     from .io.colmap import write_pairs
-    from .join import join_flown
-    from .pairs import pairs_from_plan, pairs_summary
+    from .flown.join import join_flown
+    from .flown.pairs import pairs_from_plan, pairs_summary
     from .survey import Survey
 
     s = Survey.load(a.plan_dir)

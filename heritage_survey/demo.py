@@ -126,9 +126,9 @@ def run_demo(out_dir: str | Path = "demo_output", *, n_points: int = 200_000, se
 def _fly_join_pair(survey: Survey, out: Path, res: DemoResult, *, seed: int) -> list[Path]:
     """Simulate the RTK flight of the plan, join the images back, build the pairs."""
     from .io.colmap import write_pairs
-    from .join import join_flown
-    from .pairs import pairs_from_plan, pairs_sequential, pairs_spatial, pairs_summary
-    from .simulate import simulate_flight
+    from .flown.join import join_flown
+    from .flown.pairs import pairs_from_plan, pairs_sequential, pairs_spatial, pairs_summary
+    from .synthetic.simulate import simulate_flight
 
     out.mkdir(parents=True, exist_ok=True)
     images = simulate_flight(survey.stations, survey.frame, gnss="rtk", seed=seed)

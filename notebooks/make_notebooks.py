@@ -47,9 +47,9 @@ files = write_wpml(survey.stations, survey.frame, out / "wpml", aircraft="m3e", 
                    takeoff=takeoff, obstacles=survey.obstacles(), settings=survey.safety_settings())
 read_wpml(files[0]).head()"""),
     ("md", "## After the flight: join the images back and build the pairs"),
-    ("code", """from heritage_survey.join import join_flown
-from heritage_survey.pairs import pairs_from_plan, pairs_summary
-from heritage_survey.simulate import simulate_flight
+    ("code", """from heritage_survey.flown.join import join_flown
+from heritage_survey.flown.pairs import pairs_from_plan, pairs_summary
+from heritage_survey.synthetic.simulate import simulate_flight
 
 images = simulate_flight(survey.stations, survey.frame, gnss="rtk", seed=1)
 joined = join_flown(survey.stations, images, survey.frame)

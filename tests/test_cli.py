@@ -127,7 +127,7 @@ def test_parsers():
 
 
 def test_pairs_from_a_flown_images_table(plan_dir, tmp_path, capsys):
-    from heritage_survey.simulate import simulate_flight
+    from heritage_survey.synthetic.simulate import simulate_flight
     from heritage_survey.survey import Survey
 
     s = Survey.load(plan_dir)

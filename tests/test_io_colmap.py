@@ -10,7 +10,7 @@ import pytest
 
 from heritage_survey.errors import FileFormatError, FileReadError, TableError
 from heritage_survey.io.colmap import read_pairs, write_pairs
-from heritage_survey.pairs import pairs_exhaustive, pairs_sequential
+from heritage_survey.flown.pairs import pairs_exhaustive, pairs_sequential
 
 
 def _images(n: int) -> pd.DataFrame:

@@ -1,4 +1,4 @@
-"""The planned-to-flown join (heritage_survey.join) on simulated flights of the case study's
+"""The planned-to-flown join (heritage_survey.flown.join) on simulated flights of the case study's
 two-surface plan (cylinder: R 27 m, 85 stations a ring, 4 rings; cone: one 50-station ring)."""
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ import pytest
 
 from heritage_survey.errors import ParameterError
 from heritage_survey.frame import LocalFrame
-from heritage_survey.join import MATCH_STATUSES, JoinParams, join_flown, plan_tolerances
+from heritage_survey.flown.join import MATCH_STATUSES, JoinParams, join_flown, plan_tolerances
 from heritage_survey.plan.route import RouteParams, route_plan
-from heritage_survey._align import _plan_times
+from heritage_survey.plan.clock import flight_order, planned_times
 from heritage_survey.camera import CAMERAS
 from heritage_survey.plan import plan_cylinder
-from heritage_survey.simulate import flight_order, simulate_flight
+from heritage_survey.synthetic import simulate_flight
 from heritage_survey.surfaces import Cylinder
 from heritage_survey.study import STUDY_INPUTS
 
@@ -126,7 +126,7 @@ def test_images_from_another_site_are_all_unmatched(plan, rtk, caplog):
     far = rtk.copy()
     far["lon"] = far["lon"] + 5000.0 / (111_320.0 * np.cos(np.radians(30.5446)))  # 5 km east
     for m in ("auto", "position", "sequence"):
-        with caplog.at_level(logging.WARNING, logger="heritage_survey.join"):
+        with caplog.at_level(logging.WARNING, logger="heritage_survey.flown.join"):
             res = join_flown(plan, far, FRAME, params=JoinParams(method=m))
         assert (res.images["match_status"] == "unmatched").all() and (res.images["shot_id"] == "").all()
         s = res.summary.set_index("surface_id")
@@ -176,7 +176,7 @@ def test_mixed_height_references_are_said(plan, rtk, caplog):
     im.loc[:99, "h_ellps_m"] = np.nan
     im.loc[:99, "alt_ref"] = "above sea level"
     take_h = float(FRAME.to_wgs84([[0.0, 0.0, 0.0]])["h_ellps_m"].iloc[0])
-    with caplog.at_level(logging.WARNING, logger="heritage_survey.join"):
+    with caplog.at_level(logging.WARNING, logger="heritage_survey.flown.join"):
         res = join_flown(plan, im, FRAME, params=JoinParams(takeoff_h_ellps_m=take_h))
     assert "mixes height references" in caplog.text
     assert (res.images["height_source"].iloc[:100] == "takeoff+rel_alt_m").all()
@@ -241,7 +241,7 @@ def test_planned_flight_times_are_the_simulated_clock(plan):
     """The join's planned flight times follow the route's rules, as the simulator's clock
     does: consecutive images of a sortie are apart by the planned time (whole seconds)."""
     st = plan.iloc[flight_order(plan)].reset_index(drop=True)
-    t_plan, sortie = _plan_times(st, RouteParams(takeoff_xyz_m=(40.0, 0.0, 0.0)))
+    t_plan, sortie = planned_times(st, RouteParams(takeoff_xyz_m=(40.0, 0.0, 0.0)))
     photo = (st["shot"] != "transit").to_numpy()
     assert t_plan[0] == 0.0 and np.all(np.diff(t_plan)[np.diff(sortie) == 0] >= 0)
     assert set(sortie) == set(plan["sortie"])

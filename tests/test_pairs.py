@@ -12,7 +12,7 @@ from hypothesis import strategies as hst
 
 from heritage_survey.camera import CAMERAS
 from heritage_survey.errors import ParameterError, TableError
-from heritage_survey.pairs import (
+from heritage_survey.flown.pairs import (
     PairParams,
     pairs_exhaustive,
     pairs_from_plan,
@@ -408,8 +408,8 @@ def test_summary_figures(plan):
 # ----------------------------------------------------------------------------- with the simulator and the join
 @pytest.mark.slow
 def test_simulated_flight_joined_and_paired(plan):
-    sim = pytest.importorskip("heritage_survey.simulate")
-    join = pytest.importorskip("heritage_survey.join")
+    sim = pytest.importorskip("heritage_survey.synthetic.simulate")
+    join = pytest.importorskip("heritage_survey.flown.join")
     from heritage_survey.frame import LocalFrame
 
     frame = LocalFrame.from_enu(114.3019, 30.5447, 60.0)
@@ -575,7 +575,7 @@ def test_fast_path_gives_exactly_the_plain_computation(plan, gnss, seed, k):
 def test_result_does_not_depend_on_chunks_or_threads(plan, monkeypatch):
     """Chunk boundaries (spatial, sequential and cross rows merged in across them) and the
     thread count change nothing."""
-    import heritage_survey.pairs as mod
+    import heritage_survey.flown.pairs as mod
 
     imgs = flown(plan, gnss="gnss", seed=24)
     imgs.loc[[3, 77, 400, 401, 1100], "match_status"] = "unmatched"
@@ -593,8 +593,8 @@ def test_result_does_not_depend_on_chunks_or_threads(plan, monkeypatch):
 @given(hst.integers(0, 2**32 - 1), hst.floats(1e-3, 1e4))
 def test_within_and_norm3_are_the_plain_formulas(seed, scale):
     """The shortcuts of the hot loop: the same booleans as hypot, the same bits as numpy's norm."""
-    from heritage_survey._pairs_base import _norm3
-    from heritage_survey.pairs import _within
+    from heritage_survey.flown._pairs_base import _norm3
+    from heritage_survey.flown.pairs import _within
 
     rng = np.random.default_rng(seed)
     v = rng.normal(0, scale, (2000, 4))

@@ -1,4 +1,4 @@
-"""Simulated flights (heritage_survey.simulate): error magnitudes, names, times, truth."""
+"""Simulated flights (heritage_survey.synthetic.simulate): error magnitudes, names, times, truth."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import strategies as hst
 from heritage_survey.errors import GeoidUnavailableError, ParameterError
 from heritage_survey.frame import LocalFrame
 from heritage_survey.plan.route import RouteParams, route_plan
-from heritage_survey.simulate import GnssError, simulate_flight
+from heritage_survey.synthetic.simulate import GnssError, simulate_flight
 from heritage_survey.study import STUDY_INPUTS
 from heritage_survey.tables import IMAGES, validate
 

@@ -26,7 +26,7 @@ import pyproj
 
 from ..cloud import Anchor, PointCloud, as_crs
 from ..errors import CRSError, FileFormatError, FileReadError, ParameterError
-from ._las import _describe, _factors, _las_data, _Raw, _read_las, _same_crs, crs_in_metres
+from .las import _describe, _factors, _las_data, _Raw, _read_las, _same_crs, crs_in_metres
 
 __all__ = [
     "READ_SUFFIXES",

@@ -39,6 +39,7 @@ import pandas as pd
 
 from ..errors import ParameterError, PlanningError, TableError
 from ..safety import Obstacles, takeoff_floor_m
+from . import clock
 from ..tables import STATIONS, validate
 
 __all__ = ["RouteParams", "Route", "route_plan", "LEG_KINDS", "RING_KINDS"]
@@ -156,20 +157,13 @@ class RouteParams:
         return self.battery_min * 60.0 - self.reserve_s
 
     def leg_time_s(self, a: Any, b: Any, survey: Any) -> Any:
-        """Time of straight legs from ``a`` to ``b`` ((3,) or (N, 3), local metres): the
-        larger of the horizontal time (survey speed where ``survey``, else cruise speed) and
-        the vertical time (climb or descent rate). The one flight-time rule that routing,
-        the flight simulator and the join's time model share.
+        """Time of straight legs from ``a`` to ``b`` ((3,) or (N, 3), local metres), by the
+        flight clock's rule (:func:`heritage_survey.plan.clock.leg_time_s`).
 
         >>> RouteParams(takeoff_xyz_m=(0, 0, 0)).leg_time_s([0, 0, 0], [10.0, 0, 9.0], True)
         5.0
         """
-        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-        d = b - a
-        h = np.hypot(d[..., 0], d[..., 1])
-        tv = np.where(d[..., 2] > 0, d[..., 2] / self.climb_speed_mps, -d[..., 2] / self.descent_speed_mps)
-        t = np.maximum(h / np.where(survey, self.survey_speed_mps, self.cruise_speed_mps), tv)
-        return float(t) if t.ndim == 0 else t
+        return clock.leg_time_s(self, a, b, survey)
 
 
 @dataclass(frozen=True, eq=False)
@@ -305,7 +299,7 @@ class _Router:
         return t + self.p.hover_s * (len(pts) - 2)  # intermediate (transit) waypoints
 
     def node_cost(self, w: _Wp) -> float:
-        return self.p.hover_s + self.p.photo_s * w.n_photos + self.p.gimbal_s * _pitch_moves(w.pitches)
+        return clock.stop_time_s(self.p, w.n_photos, _pitch_moves(w.pitches))
 
     def connection(self, u: _Wp, v: _Wp) -> tuple[list[np.ndarray], list[str]]:
         if u.line == v.line:
@@ -572,6 +566,7 @@ def _assemble(t: pd.DataFrame, wps: list[_Wp], sorties: list[list[int]], r: _Rou
     counters: dict[str, int] = {}
     legs: list[tuple] = []
     summary: list[dict] = []
+    packed: list[float] = []  # the packing's cost of each sortie, to check against the clock
     cols = list(t.columns)
 
     pitch = t["pitch_deg"].to_numpy(dtype=float)
@@ -642,23 +637,17 @@ def _assemble(t: pd.DataFrame, wps: list[_Wp], sorties: list[list[int]], r: _Rou
         add_path(path, pk, ws[-1].surface, _TAKEOFF, ws[-1].rows[-1], None)
 
         path_m = 0.0
-        time_s = 0.0
         for a, b, la, lb, k in zip(pts[:-1], pts[1:], labels[:-1], labels[1:], kinds):
             d = b - a
-            lt = r.leg_time(a, b, k == "survey")
             length = float(np.linalg.norm(d))
-            legs.append((s, la, lb, k, length, float(math.hypot(d[0], d[1])), float(d[2]), lt))
+            legs.append((s, la, lb, k, length, float(math.hypot(d[0], d[1])), float(d[2]),
+                         r.leg_time(a, b, k == "survey")))
             path_m += length
-            time_s += lt
-        photos = [pt for w in ws for pt in w.pitches]  # input transit rows were dropped: all photos
-        n_photos = sum(w.n_photos for w in ws)
-        time_s += p.hover_s * (len(pts) - 2) + p.photo_s * n_photos + p.gimbal_s * _pitch_moves(photos)
-        summary.append(dict(sortie=s, shots=n_photos, waypoints=len(pts) - 2, lines=len({w.line for w in ws}),
-                            path_m=path_m, time_s=time_s, first_waypoint=ws[0].wid, last_waypoint=ws[-1].wid))
-        est = r.start_cost(ws[0]) + sum(r.node_cost(w) for w in ws) + sum(
-            r.pair_cost(u, v) for u, v in zip(ws[:-1], ws[1:])) + r.end_cost(ws[-1])
-        if abs(est - time_s) > 1e-6 * max(1.0, time_s):  # pragma: no cover - internal consistency
-            log.warning("sortie %d: packed estimate %.3f s differs from the route's %.3f s", s, est, time_s)
+        summary.append(dict(sortie=s, shots=sum(w.n_photos for w in ws), waypoints=len(pts) - 2,
+                            lines=len({w.line for w in ws}), path_m=path_m, first_waypoint=ws[0].wid,
+                            last_waypoint=ws[-1].wid))
+        packed.append(r.start_cost(ws[0]) + sum(r.node_cost(w) for w in ws) + sum(
+            r.pair_cost(u, v) for u, v in zip(ws[:-1], ws[1:])) + r.end_cost(ws[-1]))
 
     parts = [t.iloc[photo_pos]]
     if trecs:
@@ -670,8 +659,12 @@ def _assemble(t: pd.DataFrame, wps: list[_Wp], sorties: list[list[int]], r: _Rou
     out["order"] = np.asarray(order_of, dtype=np.int64)
     for c in ("line", "station", "sortie", "order"):
         out[c] = out[c].astype(np.int64)
-    sorties_df = pd.DataFrame(summary, columns=["sortie", "shots", "waypoints", "lines", "path_m", "time_s",
+    sorties_df = pd.DataFrame(summary, columns=["sortie", "shots", "waypoints", "lines", "path_m",
                                                 "first_waypoint", "last_waypoint"])
+    sorties_df.insert(5, "time_s", clock.sortie_times_s(out, p).to_numpy())
+    for s, (est, time_s) in enumerate(zip(packed, sorties_df["time_s"])):
+        if abs(est - time_s) > 1e-6 * max(1.0, time_s):  # pragma: no cover - internal consistency
+            log.warning("sortie %d: packed estimate %.3f s differs from the clock's %.3f s", s, est, time_s)
     legs_df = pd.DataFrame(legs, columns=["sortie", "from", "to", "kind", "length_m", "horizontal_m", "vertical_m",
                                           "time_s"])
     log.info("route: %d sorties, %d shots, %.0f s in all", len(sorties_df), int(sorties_df["shots"].sum()),

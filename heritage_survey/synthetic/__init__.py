@@ -16,12 +16,12 @@ The package: :mod:`~heritage_survey.synthetic.params` (the buildings' parameters
 the terrain), :mod:`~heritage_survey.synthetic.buildings` (the meshes and the three
 building functions) and :mod:`~heritage_survey.synthetic.twin` (:class:`Twin`: sampling,
 georeference, facts). The flight simulator, :func:`simulate_flight` with its receiver
-error :class:`GnssError`, lives in :mod:`heritage_survey.simulate` and is re-exported here.
+error :class:`GnssError`, lives in :mod:`heritage_survey.synthetic.simulate` and is re-exported here.
 """
 
 from __future__ import annotations
 
-from ..simulate import GnssError, simulate_flight
+from .simulate import GnssError, simulate_flight
 from .buildings import hall_with_tower, two_storey_building, yellow_crane_tower
 from .params import FLAT_GROUND, HallTowerParams, Params, SiteParams, Terrain, TowerParams, TwoStoreyParams
 from .twin import GROUND, OUTLIER, Twin, TwinSample

@@ -18,7 +18,7 @@ import pandas as pd
 from scipy import ndimage
 
 if TYPE_CHECKING:
-    from .segment import SegmentParams
+    from .structure import SegmentParams
 
 _AXES = ("x", "y", "z")
 _MIN_POINTS = 30          # fewer points than this cannot be segmented

@@ -59,12 +59,12 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from ._align import _col, _match_sequence, _plan_times, _resolve_duplicates, _sequence_order, _stats
-from .errors import ParameterError, TableError
-from .frame import LocalFrame
-from .plan.route import RouteParams
-from .simulate import flight_order
-from .tables import IMAGES, STATIONS, TableSchema, validate
+from .sequence import _col, _match_sequence, _resolve_duplicates, _sequence_order, _stats
+from ..errors import ParameterError, TableError
+from ..frame import LocalFrame
+from ..plan.route import RouteParams
+from ..plan.clock import flight_order, planned_times
+from ..tables import IMAGES, STATIONS, TableSchema, validate
 
 __all__ = ["JoinParams", "JoinResult", "join_flown", "MATCH_STATUSES", "plan_tolerances"]
 
@@ -256,7 +256,7 @@ def plan_tolerances(stations: pd.DataFrame) -> pd.DataFrame:
 def _prepare(stations: pd.DataFrame, params: JoinParams) -> _Plan:
     ordered = stations.iloc[flight_order(stations)]
     photo = (ordered["shot"] != "transit").to_numpy()
-    t_rows, s_rows = _plan_times(ordered, params.route or RouteParams(takeoff_xyz_m=(0.0, 0.0, 0.0)))
+    t_rows, s_rows = planned_times(ordered, params.route or RouteParams(takeoff_xyz_m=(0.0, 0.0, 0.0)))
     shots = ordered[photo].reset_index(drop=True)
     if shots.empty:
         raise TableError("stations table (join_flown): no photo shots (only transit rows or none)")
@@ -333,7 +333,7 @@ def _place(images: pd.DataFrame, frame: LocalFrame, params: JoinParams) -> tuple
     if params.use_egm96 and params.height == "auto":
         sea = (np.char.find(ref.astype(str), "sea level") >= 0) & ok_ll & ~np.isfinite(h) & np.isfinite(abs_alt)
         if sea.any():
-            from .georef import ellipsoidal_from_egm96
+            from ..georef import ellipsoidal_from_egm96
 
             h[sea] = ellipsoidal_from_egm96(lon[sea], lat[sea], abs_alt[sea])
             src[sea] = "abs_alt_m (EGM96)"
@@ -446,7 +446,7 @@ def join_flown(
     --------
     >>> from heritage_survey.study import STUDY_INPUTS
     >>> from heritage_survey.frame import LocalFrame
-    >>> from heritage_survey.simulate import simulate_flight
+    >>> from heritage_survey.synthetic.simulate import simulate_flight
     >>> plan = STUDY_INPUTS.plan_cone()
     >>> frame = LocalFrame.from_enu(114.3024, 30.5446, 20.0)
     >>> images = simulate_flight(plan, frame, seed=2)

@@ -1,9 +1,9 @@
-"""The ``sequence`` method of :func:`heritage_survey.join.join_flown`: images aligned to shots in order.
+"""The ``sequence`` method of :func:`heritage_survey.flown.join.join_flown`: images aligned to shots in order.
 
-Private: import the public names from :mod:`heritage_survey.join` (its docstring
+Private: import the public names from :mod:`heritage_survey.flown.join` (its docstring
 describes the method). :func:`_align` is the beam-searched dynamic programme that aligns
 the images in time order to the planned shots in flight order, scoring image times
-against the planned flight times of :func:`_plan_times` (:class:`_TimeModel`);
+against the planned flight times of :func:`heritage_survey.plan.clock.planned_times` (:class:`_TimeModel`);
 :func:`_match_sequence` runs it, refits the time model and the drift size, runs it
 again, estimates the smoothly varying offset between flown and planned positions, and
 marks the extra images (duplicates or unmatched).
@@ -21,7 +21,6 @@ import pandas as pd
 from scipy.ndimage import median_filter
 from scipy.spatial import cKDTree
 
-from .plan.route import RouteParams
 
 if TYPE_CHECKING:
     from .join import JoinParams, _Plan
@@ -87,36 +86,6 @@ def _time_cost(tm: _TimeModel, t: np.ndarray, i: int, jj: np.ndarray, jp: np.nda
     ct = np.where(np.isfinite(dt), np.minimum(ct, np.where(r > 0, tm.cap, 10.0 * tm.cap)), 0.0)
     c[on] = ct
     return c
-
-
-def _plan_times(st: pd.DataFrame, route: RouteParams) -> tuple[np.ndarray, np.ndarray]:
-    """Planned time (s from the sortie's first row) and sortie of every row of a stations
-    table in flight order (transit rows included), by the route's flight-time rules: a leg
-    takes ``max(horizontal / speed, vertical / rate)`` (survey speed between stations of a
-    line, cruise speed otherwise), plus ``hover_s`` at every waypoint moved to, ``photo_s``
-    per photo and ``gimbal_s`` per change of pitch between consecutive photos."""
-    n = len(st)
-    xyz = st[["x_m", "y_m", "z_m"]].to_numpy(dtype=float)
-    photo = (st["shot"] != "transit").to_numpy()
-    pitch = st["pitch_deg"].to_numpy(dtype=float)
-    sortie = st["sortie"].to_numpy(dtype=np.int64) if "sortie" in st.columns else np.zeros(n, np.int64)
-    key = (st["surface_id"].astype(str) + "/" + st["line"].astype(str)).to_numpy()
-    step = np.zeros(n)
-    if n > 1:
-        d = np.diff(xyz, axis=0)
-        moved = ~np.all(np.abs(d) <= 1e-6, axis=1)
-        legs = route.leg_time_s(xyz[:-1], xyz[1:], key[1:] == key[:-1])
-        step[1:] = np.where(moved, legs + route.hover_s, 0.0)
-        step[1:] += np.where(photo[:-1], route.photo_s, 0.0)
-    # gimbal: a pitch change between consecutive photos of a sortie
-    pi = np.flatnonzero(photo)
-    if pi.size > 1:
-        chg = (np.abs(np.diff(pitch[pi])) > 1e-6) & (sortie[pi[1:]] == sortie[pi[:-1]])
-        np.add.at(step, pi[1:][chg], route.gimbal_s)
-    new = np.r_[True, sortie[1:] != sortie[:-1]] if n else np.zeros(0, bool)
-    step[new] = 0.0
-    t = np.cumsum(step)
-    return t - np.maximum.accumulate(np.where(new, t, -np.inf)) if n else t, sortie
 
 
 def _align(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, plan: _Plan, params: JoinParams,

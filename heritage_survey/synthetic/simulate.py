@@ -34,15 +34,16 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from .camera import CAMERAS, Camera
-from .errors import ParameterError
-from .frame import LocalFrame
-from .georef import Takeoff, egm96_heights
-from .io.exif import IMAGE_COLUMNS
-from .plan.route import RouteParams
-from .tables import STATIONS, validate
+from ..camera import CAMERAS, Camera
+from ..errors import ParameterError
+from ..frame import LocalFrame
+from ..georef import Takeoff, egm96_heights
+from ..io.exif import IMAGE_COLUMNS
+from ..plan.clock import flight_order, flight_times
+from ..plan.route import RouteParams
+from ..tables import STATIONS, validate
 
-__all__ = ["GnssError", "simulate_flight", "flight_order", "TRUTH_COLUMNS"]
+__all__ = ["GnssError", "simulate_flight", "TRUTH_COLUMNS"]
 
 log = logging.getLogger(__name__)
 
@@ -120,16 +121,6 @@ def _gnss(value: Any) -> GnssError:
     if value == "gnss":
         return GnssError.gnss()
     raise ParameterError("gnss", value, "'rtk', 'gnss' or a GnssError(...)", where="simulate_flight")
-
-
-def flight_order(stations: pd.DataFrame) -> np.ndarray:
-    """Row positions of a stations table in flight order: by ``sortie``, ``order`` where
-    the table has them, else as the rows stand (transit rows included)."""
-    keys = [k for k in ("sortie", "order") if k in stations.columns]
-    if not keys:
-        return np.arange(len(stations))
-    cols = [stations[k].to_numpy() for k in reversed(keys)]
-    return np.lexsort([np.arange(len(stations))] + cols)
 
 
 def _gauss_markov(t_s: np.ndarray, sd: np.ndarray, tau_s: float | None, rng: np.random.Generator) -> np.ndarray:
@@ -285,36 +276,15 @@ def simulate_flight(
     is_photo = (st["shot"] != "transit").to_numpy()
     pitch = st["pitch_deg"].to_numpy(dtype=float)
     sortie = st["sortie"].to_numpy() if "sortie" in st.columns else np.zeros(len(st), dtype=int)
-    line_key = (st["surface_id"].astype(str) + "/" + st["line"].astype(str)).to_numpy()
     if "heading_deg" in st.columns and np.isfinite(st["heading_deg"].to_numpy(dtype=float)).all():
         heading = st["heading_deg"].to_numpy(dtype=float)
     else:
         heading = frame.heading_deg(st[["dir_x", "dir_y", "dir_z"]].to_numpy(dtype=float))
 
-    # ---- times of every row (flight-time estimate, as route.py counts it)
-    leg_s = route.leg_time_s
-    step_s = leg_s(xyz[:-1], xyz[1:], line_key[1:] == line_key[:-1]) if len(st) > 1 else np.zeros(0)
-
+    # ---- times of every row, by the flight clock
     n = len(st)
-    t_row = np.empty(n)
-    t = leg_s(takeoff_local, xyz[0], False) if n else 0.0
-    last_pitch = math.nan
-    for i in range(n):
-        if i > 0:
-            if sortie[i] != sortie[i - 1]:
-                t += leg_s(xyz[i - 1], takeoff_local, False) + battery_change_s + leg_s(takeoff_local, xyz[i], False)
-                last_pitch = math.nan
-            moved = not np.allclose(xyz[i], xyz[i - 1], atol=1e-6)
-            if moved:
-                t += step_s[i - 1] + route.hover_s
-        if is_photo[i]:
-            if math.isfinite(last_pitch) and abs(pitch[i] - last_pitch) > 1e-6:
-                t += route.gimbal_s
-            t_row[i] = t
-            t += photo_s
-            last_pitch = pitch[i]
-        else:
-            t_row[i] = t
+    t_row = flight_times(st, route, battery_change_s=battery_change_s, takeoff_xyz_m=takeoff_local,
+                         photo_s=photo_s)
 
     # ---- events: planned photos minus misses, plus extras
     photo_rows = np.flatnonzero(is_photo)

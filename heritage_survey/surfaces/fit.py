@@ -8,7 +8,7 @@ estimate (1.4826 x median absolute residual) and re-estimated until it settles, 
 round on the points within 3 sigma. Axes are parametrised by two tilts about the current axis
 (re-based every round), and the axis point lies in the plane through the centroid
 perpendicular to the axis, so the problem stays well conditioned. The result types and the
-choice rule are in :mod:`heritage_survey.surfaces`.
+choice rule are in :mod:`heritage_survey.surfaces.shapes`.
 
 Large parts are fitted on a seeded random subsample (``max_points``); residual statistics
 and the envelope are then computed on all points, in chunks, so memory stays O(N) float64
@@ -26,8 +26,8 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import ConvexHull, QhullError
 
-from .errors import FitError, GeometryError, ParameterError
-from .surfaces import (CANDIDATE_COLUMNS, KINDS, MIN_POINTS, N_PARAMS, Cone, Cylinder, FitStats, Parsimony, Plane,
+from ..errors import FitError, GeometryError, ParameterError
+from .shapes import (CANDIDATE_COLUMNS, KINDS, MIN_POINTS, N_PARAMS, Cone, Cylinder, FitStats, Parsimony, Plane,
                        Surface, SurfaceFit, _choose, _perpendicular, candidate_row)
 
 __all__ = ["fit_surface"]

@@ -1,6 +1,6 @@
 """Building blocks of the pairs tables, COLMAP's pair generators and the pairs summary.
 
-Private: import the public names from :mod:`heritage_survey.pairs`. Images are handled by
+Private: import the public names from :mod:`heritage_survey.flown.pairs`. Images are handled by
 their integer rank in name order (:class:`_Images`); a pairs table is built from rank
 arrays once, at the end (:func:`_frame`, :func:`_table`), its string columns taken in
 Arrow from the sorted names.
@@ -20,10 +20,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy.spatial import cKDTree
 
-from .errors import ParameterError, TableError
-from .tables import Column, TableSchema, validate
+from ..errors import ParameterError, TableError
+from ..tables import Column, TableSchema, validate
 
-log = logging.getLogger("heritage_survey.pairs")
+log = logging.getLogger("heritage_survey.flown.pairs")
 
 #: Pair kinds, strongest first: the order that decides a row's ``kind``.
 KINDS = ("station", "convergent", "lateral", "vertical", "cross", "spatial", "sequential", "exhaustive")

@@ -16,7 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 if TYPE_CHECKING:
-    from .segment import SegmentParams
+    from .structure import SegmentParams
 
 # the messages belong to the segmentation: they go out under the public module's name
 _log = logging.getLogger("heritage_survey.segment")

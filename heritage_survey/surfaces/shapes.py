@@ -11,24 +11,21 @@ Every surface has the same three geometry helpers, vectorised over (N, 3) points
 - ``normal_at(xyz)``: the outward unit normal at that nearest point.
 
 Fitting results (:class:`SurfaceFit`) and the choice rule between kinds (:class:`Parsimony`)
-are defined here; the fitting itself (:func:`fit_surface`) lives in
-:mod:`heritage_survey.fitting` and is re-exported here.
+are defined here; the fitting itself (:func:`~heritage_survey.surfaces.fit.fit_surface`)
+lives beside it in :mod:`heritage_survey.surfaces.fit`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Mapping, Union
+from typing import Any, Mapping, Union
 
 import numpy as np
 import pandas as pd
 
-from .errors import GeometryError, ParameterError
+from ..errors import GeometryError, ParameterError
 
-if TYPE_CHECKING:  # re-exported lazily (see __getattr__ at the end) to avoid an import cycle
-    from .fitting import fit_surface
-
-__all__ = ["Plane", "Cylinder", "Cone", "KINDS", "MIN_POINTS", "Parsimony", "SurfaceFit", "fit_surface"]
+__all__ = ["Plane", "Cylinder", "Cone", "KINDS", "MIN_POINTS", "Parsimony", "SurfaceFit"]
 
 
 def _vec(name: str, v: object, *, unit: bool = False) -> np.ndarray:
@@ -509,15 +506,3 @@ def candidate_row(kind: str, surf: Surface, st: FitStats, n: int, n_fit: int, re
     row.update(axis_x=axis[0], axis_y=axis[1], axis_z=axis[2], center_x=center[0], center_y=center[1],
                center_z=center[2], axis_tilt_deg=float(np.degrees(np.arccos(np.clip(axis @ ref, -1.0, 1.0)))))
     return row
-
-
-
-
-def __getattr__(name: str) -> Any:
-    # fit_surface lives in heritage_survey.fitting (which imports this module); it is
-    # re-exported lazily so either module may be imported first.
-    if name == "fit_surface":
-        from . import fitting
-
-        return getattr(fitting, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -36,10 +36,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._segment_cuts import _AXES, _MIN_POINTS, _find_cut, _goes_below, _Node, _thin
-from ._segment_ground import _CHUNK, _clutter_grid, _kept, _terrain
-from .errors import GeometryError, ParameterError
-from .tables import PARTS, validate
+from .cuts import _AXES, _MIN_POINTS, _find_cut, _goes_below, _Node, _thin
+from .ground import _CHUNK, _clutter_grid, _kept, _terrain
+from ..errors import GeometryError, ParameterError
+from ..tables import PARTS, validate
 
 __all__ = ["SegmentParams", "Segmentation", "segment_points", "segment_structure"]
 
@@ -546,12 +546,12 @@ def segment_structure(cloud: Any, frame: Any = None, *, params: SegmentParams | 
     >>> seg.n_parts, seg.parts["name"].tolist(), bool((seg.labels[z > 0.4] == 0).mean() > 0.99)
     (1, ['A'], True)
     """
-    from .cloud import PointCloud
+    from ..cloud import PointCloud
 
     if not isinstance(cloud, PointCloud):
         raise ParameterError("cloud", type(cloud).__name__, "a heritage_survey PointCloud")
     if frame is None:
-        from .frame import principal_frame
+        from ..frame import principal_frame
 
         frame = principal_frame(cloud)
     if not hasattr(frame, "to_local"):

@@ -36,7 +36,7 @@ candidates that have a kind; name and kind columns are taken in Arrow at the ver
 
 Baselines on the same table follow COLMAP's pair generators (checked against pycolmap
 4.2.1): :func:`pairs_exhaustive`, :func:`pairs_spatial`, :func:`pairs_sequential`
-(in :mod:`heritage_survey._pairs_base`, re-exported here), and :func:`pairs_summary`.
+(in :mod:`heritage_survey.flown._pairs_base`, re-exported here), and :func:`pairs_summary`.
 """
 
 from __future__ import annotations
@@ -71,9 +71,9 @@ from ._pairs_base import (
     pairs_spatial,
     pairs_summary,
 )
-from .camera import CAMERAS, Camera
-from .errors import ParameterError, TableError
-from .tables import STATIONS, validate
+from ..camera import CAMERAS, Camera
+from ..errors import ParameterError, TableError
+from ..tables import STATIONS, validate
 
 __all__ = [
     "KINDS",
