@@ -46,6 +46,8 @@ class Column:
     required: bool = True
     #: float columns: NaN allowed (e.g. ``gsd_m`` of a transit waypoint)
     nullable: bool = False
+    #: the pandas dtype a reader gives the column (None: any of its ``kind``)
+    dtype: str | None = None
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,12 @@ class TableSchema:
     def names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.columns)
 
+    @property
+    def dtypes(self) -> dict[str, str]:
+        """Column name -> pandas dtype, in schema order, for the columns that declare one:
+        what a reader of the table (EXIF, a CSV written by ``ingest``) gives them."""
+        return {c.name: c.dtype for c in self.columns if c.dtype is not None}
+
     def column(self, name: str) -> Column:
         for c in self.columns:
             if c.name == name:
@@ -78,8 +86,9 @@ class TableSchema:
         )
 
 
-def _c(name: str, kind: Kind, description: str, required: bool = True, nullable: bool = False) -> Column:
-    return Column(name, kind, description, required, nullable)
+def _c(name: str, kind: Kind, description: str, required: bool = True, nullable: bool = False,
+       dtype: str | None = None) -> Column:
+    return Column(name, kind, description, required, nullable, dtype)
 
 
 STATIONS = TableSchema(
@@ -114,38 +123,50 @@ STATIONS = TableSchema(
     unique=("shot_id",),
 )
 
+_F, _S, _I = "float64", "object", "Int64"  # the images table's dtypes, as readers give them
+
+#: The images table: one row per flown image, as :func:`heritage_survey.io.exif.read_images`
+#: reads it (columns in this order) and :func:`heritage_survey.io.images_csv.read_images_csv`
+#: reads it back; the optional columns are what EXIF / XMP may hold.
 IMAGES = TableSchema(
     "images",
     (
-        _c("image_name", "str", "file name, unique within the table"),
-        _c("path", "str", "path as given"),
-        _c("time", "time", "DateTimeOriginal (naive local camera time)", nullable=True),
-        _c("lon", "float", "WGS84 longitude from EXIF GPS", nullable=True),
-        _c("lat", "float", "WGS84 latitude from EXIF GPS", nullable=True),
-        _c("h_ellps_m", "float", "ellipsoidal height where the file states one", nullable=True, required=False),
-        _c("abs_alt_m", "float", "altitude the file states (see alt_ref)", nullable=True, required=False),
-        _c("alt_ref", "str", "reference of abs_alt_m as stated", required=False),
-        _c("rel_alt_m", "float", "height above take-off (DJI XMP RelativeAltitude)", nullable=True),
-        _c("gimbal_pitch_deg", "float", "gimbal pitch, 0 horizontal, negative down", nullable=True),
-        _c("gimbal_yaw_deg", "float", "gimbal yaw, clockwise from north", nullable=True),
-        _c("flight_yaw_deg", "float", "aircraft yaw, clockwise from north", nullable=True),
-        _c("rtk_flag", "float", "DJI RtkFlag (50 = fixed)", nullable=True),
-        _c("error", "str", "why a field could not be read ('' when all is well)"),
+        _c("image_name", "str", "file name, unique within the table", dtype=_S),
+        _c("path", "str", "path as given", dtype=_S),
+        _c("time", "time", "DateTimeOriginal (naive local camera time)", nullable=True, dtype="datetime64[ns]"),
+        _c("lon", "float", "WGS84 longitude from EXIF GPS", nullable=True, dtype=_F),
+        _c("lat", "float", "WGS84 latitude from EXIF GPS", nullable=True, dtype=_F),
+        _c("h_ellps_m", "float", "ellipsoidal height where the file states one", nullable=True, required=False,
+           dtype=_F),
+        _c("abs_alt_m", "float", "altitude the file states (see alt_ref)", nullable=True, required=False, dtype=_F),
+        _c("alt_ref", "str", "reference of abs_alt_m as stated", required=False, dtype=_S),
         _c("dji_abs_alt_m", "float", "DJI XMP AbsoluteAltitude (reference not stated by the file)",
-           nullable=True, required=False),
-        _c("gimbal_roll_deg", "float", "gimbal roll", nullable=True, required=False),
-        _c("flight_pitch_deg", "float", "aircraft pitch", nullable=True, required=False),
-        _c("flight_roll_deg", "float", "aircraft roll", nullable=True, required=False),
-        _c("rtk_std_lon_m", "float", "RTK standard deviation east-west", nullable=True, required=False),
-        _c("rtk_std_lat_m", "float", "RTK standard deviation north-south", nullable=True, required=False),
-        _c("rtk_std_hgt_m", "float", "RTK standard deviation of height", nullable=True, required=False),
-        _c("make", "str", "camera make", required=False),
-        _c("model", "str", "camera model", required=False),
-        _c("focal_mm", "float", "focal length", nullable=True, required=False),
-        _c("focal_35mm", "any", "35 mm equivalent focal length", required=False),
-        _c("width_px", "any", "image width", required=False),
-        _c("height_px", "any", "image height", required=False),
-        _c("gps_source", "str", "where the position came from (exif, xmp, dji-xmp)", required=False),
+           nullable=True, required=False, dtype=_F),
+        _c("rel_alt_m", "float", "height above take-off (DJI XMP RelativeAltitude)", nullable=True, dtype=_F),
+        _c("gimbal_pitch_deg", "float", "gimbal pitch, 0 horizontal, negative down", nullable=True, dtype=_F),
+        _c("gimbal_yaw_deg", "float", "gimbal yaw, clockwise from north", nullable=True, dtype=_F),
+        _c("gimbal_roll_deg", "float", "gimbal roll", nullable=True, required=False, dtype=_F),
+        _c("flight_yaw_deg", "float", "aircraft yaw, clockwise from north", nullable=True, dtype=_F),
+        _c("flight_pitch_deg", "float", "aircraft pitch", nullable=True, required=False, dtype=_F),
+        _c("flight_roll_deg", "float", "aircraft roll", nullable=True, required=False, dtype=_F),
+        _c("rtk_flag", "float", "DJI RtkFlag (50 = fixed)", nullable=True, dtype=_F),
+        _c("rtk_std_lon_m", "float", "RTK standard deviation east-west", nullable=True, required=False, dtype=_F),
+        _c("rtk_std_lat_m", "float", "RTK standard deviation north-south", nullable=True, required=False, dtype=_F),
+        _c("rtk_std_hgt_m", "float", "RTK standard deviation of height", nullable=True, required=False, dtype=_F),
+        _c("make", "str", "camera make", required=False, dtype=_S),
+        _c("model", "str", "camera model", required=False, dtype=_S),
+        _c("focal_mm", "float", "focal length", nullable=True, required=False, dtype=_F),
+        _c("focal_35mm", "any", "35 mm equivalent focal length (NA: unknown)", required=False, dtype=_I),
+        _c("width_px", "any", "image width", required=False, dtype=_I),
+        _c("height_px", "any", "image height", required=False, dtype=_I),
+        _c("body_serial", "str", "EXIF BodySerialNumber", required=False, dtype=_S),
+        _c("camera_serial", "str", "DJI XMP CameraSerialNumber", required=False, dtype=_S),
+        _c("drone_serial", "str", "DJI XMP DroneSerialNumber", required=False, dtype=_S),
+        _c("capture_uuid", "str", "DJI XMP CaptureUUID", required=False, dtype=_S),
+        _c("band_name", "str", "DJI XMP BandName (multispectral band)", required=False, dtype=_S),
+        _c("gps_source", "str", "where the position came from (exif, xmp-exif, xmp-dji)", required=False,
+           dtype=_S),
+        _c("error", "str", "why a field could not be read ('' when all is well)", dtype=_S),
     ),
     unique=("image_name",),
 )

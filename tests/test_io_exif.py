@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from heritage_survey.errors import FileReadError, ParameterError, UntrustedFileError
-from heritage_survey.io.exif import IMAGE_COLUMNS, IMAGE_EXTENSIONS, list_images, read_image, read_images
+from heritage_survey.io.exif import IMAGE_EXTENSIONS, list_images, read_image, read_images
 from heritage_survey.io.xmp import find_xmp_packet, parse_xmp, xmp_coordinate, xmp_number
 from heritage_survey.tables import IMAGES, validate
 
@@ -106,7 +106,7 @@ def test_brighton_beach_matches_independent_reading(shared_data):
     df = read_images(folder, progress=False)
     validate(df, IMAGES)
     assert list(df["image_name"]) == [f.name for f in files]
-    assert list(df.columns) == list(IMAGE_COLUMNS)
+    assert list(df.columns) == list(IMAGES.names)
     for f, row in zip(files, df.itertuples(index=False)):
         ref = _pil_reading(f)
         data = f.read_bytes()
@@ -455,7 +455,7 @@ def test_corrupted_headers_never_crash(shared_data, tmp_path, edits):
     p.write_bytes(bytes(data))
     rec = read_image(p)
     assert isinstance(rec["error"], str) and rec["error"] != ""  # at least: truncated
-    assert set(rec) == set(IMAGE_COLUMNS)
+    assert set(rec) == set(IMAGES.names)
     assert math.isnan(rec["lat"]) or -90 <= rec["lat"] <= 90
 
 
@@ -499,7 +499,7 @@ def test_missing_paths(tmp_path):
     assert list(df["error"]) == ["no such file"]
     assert read_image(tmp_path)["error"] == "not a regular file"
     empty = read_images(tmp_path, progress=False)
-    assert len(empty) == 0 and list(empty.columns) == list(IMAGE_COLUMNS)
+    assert len(empty) == 0 and list(empty.columns) == list(IMAGES.names)
     with pytest.raises(ParameterError):
         read_images(tmp_path, workers=0)
     with pytest.raises(ParameterError):

@@ -1,4 +1,4 @@
-"""Safe handling of mission files: reading untrusted KMZ/KML, writing atomically.
+"""Safe handling of mission files: reading untrusted KMZ/KML, and the zip bytes writers write.
 
 Files from others are hostile until proven otherwise. Readers here
 
@@ -12,9 +12,7 @@ Files from others are hostile until proven otherwise. Readers here
 * report a file that is not a ZIP, lacks an entry, or holds broken XML as
   :class:`FileFormatError` naming the file and the entry.
 
-Writers use :func:`write_files_atomically`: every file goes to a temporary file in
-its target folder first and is renamed into place with :func:`os.replace` only when
-all of them were written, so a failed export leaves nothing behind.
+Writers write through :mod:`heritage_survey.io._atomic` (all files or none).
 """
 
 from __future__ import annotations
@@ -22,7 +20,6 @@ from __future__ import annotations
 import logging
 import os
 import re
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -39,7 +36,6 @@ __all__ = [
     "read_zip_entries",
     "parse_xml",
     "read_xml_file",
-    "write_files_atomically",
     "zip_bytes",
 ]
 
@@ -272,39 +268,3 @@ def zip_bytes(entries: Mapping[str, bytes]) -> bytes:
     return buf.getvalue()
 
 
-def write_files_atomically(files: Mapping[Path, bytes]) -> list[Path]:
-    """Write several files all-or-nothing; return their paths.
-
-    Each goes to a temporary file beside its target; only when every one is written
-    and flushed are they renamed into place (:func:`os.replace`). On any error the
-    temporary files are removed and no target is touched.
-
-    Examples
-    --------
-    >>> import tempfile, pathlib
-    >>> d = pathlib.Path(tempfile.mkdtemp())
-    >>> [p.name for p in write_files_atomically({d / "a.txt": b"x"})]
-    ['a.txt']
-    """
-    temps: list[tuple[Path, Path]] = []
-    try:
-        for target, data in files.items():
-            target = Path(target)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-            temps.append((Path(tmp), target))
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                os.fsync(fh.fileno())
-        for tmp, target in temps:
-            os.replace(tmp, target)
-    except BaseException:
-        for tmp, _ in temps:
-            try:
-                tmp.unlink()
-            except FileNotFoundError:
-                pass
-        raise
-    log.info("wrote %s", ", ".join(str(t) for _, t in temps))
-    return [t for _, t in temps]

@@ -17,7 +17,6 @@ import functools
 import logging
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -26,6 +25,7 @@ import pyproj
 
 from ..cloud import Anchor, PointCloud, as_crs
 from ..errors import CRSError, FileFormatError, FileReadError, ParameterError
+from ._atomic import write_atomically
 from .las import _describe, _factors, _las_data, _Raw, _read_las, _same_crs, crs_in_metres
 
 __all__ = [
@@ -434,22 +434,6 @@ def _check_labels(labels: object, n: int) -> np.ndarray | None:
     return a.astype(np.int32)
 
 
-def _atomic_write(path: Path, write: Callable[[Any], None]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def _crs_text(crs: pyproj.CRS) -> str:
     """A one-line ASCII text for ``crs``: ``AUTH:CODE`` where that is exactly it, else WKT2 without usage."""
     auth = crs.to_authority(min_confidence=100)
@@ -561,6 +545,6 @@ def write_point_cloud(
         def write(fh: Any) -> None:
             las.write(fh, do_compress=(suffix == ".laz"))
 
-    _atomic_write(p, write)
+    write_atomically(p, write)
     logger.info("wrote %d points to %s", len(cloud), p)
     return p

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import FileFormatError, FileReadError, TableError
-from ._xmlsafe import write_files_atomically
+from ._atomic import write_files_atomically
 
 __all__ = ["write_pairs", "read_pairs"]
 

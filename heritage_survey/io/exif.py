@@ -97,7 +97,7 @@ from .xmp import (
     xmp_position,
 )
 
-__all__ = ["IMAGE_EXTENSIONS", "IMAGE_COLUMNS", "list_images", "read_image", "read_images"]
+__all__ = ["IMAGE_EXTENSIONS", "list_images", "read_image", "read_images", "unique_image_names"]
 
 logger = logging.getLogger(__name__)
 
@@ -106,25 +106,9 @@ logger = logging.getLogger(__name__)
 IMAGE_EXTENSIONS: tuple[str, ...] = (".jpg", ".jpeg", ".tif", ".tiff")
 
 #: columns of the table :func:`read_images` returns, with their dtypes
-IMAGE_COLUMNS: dict[str, str] = {
-    **dict.fromkeys(["image_name", "path"], "object"),
-    "time": "datetime64[ns]",
-    **dict.fromkeys(["lon", "lat", "h_ellps_m", "abs_alt_m"], "float64"),
-    "alt_ref": "object",
-    **dict.fromkeys(["dji_abs_alt_m", "rel_alt_m", "gimbal_pitch_deg", "gimbal_yaw_deg", "gimbal_roll_deg"], "float64"),
-    **dict.fromkeys(["flight_yaw_deg", "flight_pitch_deg", "flight_roll_deg"], "float64"),
-    **dict.fromkeys(["rtk_flag", "rtk_std_lon_m", "rtk_std_lat_m", "rtk_std_hgt_m"], "float64"),
-    **dict.fromkeys(["make", "model"], "object"),
-    "focal_mm": "float64",
-    **dict.fromkeys(["focal_35mm", "width_px", "height_px"], "Int64"),
-    **dict.fromkeys(["body_serial", "camera_serial", "drone_serial", "capture_uuid", "band_name"], "object"),
-    **dict.fromkeys(["gps_source", "error"], "object"),
-}
-
-
 def _empty_record(path: str) -> dict[str, Any]:
     rec: dict[str, Any] = {}
-    for name, dtype in IMAGE_COLUMNS.items():
+    for name, dtype in IMAGES.dtypes.items():
         rec[name] = "" if dtype == "object" else (None if dtype in ("Int64", "datetime64[ns]") else math.nan)
     rec["image_name"] = os.path.basename(path)
     rec["path"] = path
@@ -315,7 +299,7 @@ def read_image(path: str | os.PathLike) -> dict[str, Any]:
     Returns
     -------
     dict
-        One images-table row (``IMAGE_COLUMNS``); missing values are NaN, None or ``""``.
+        One images-table row (the columns of :data:`heritage_survey.tables.IMAGES`); missing values are NaN, None or ``""``.
 
     Examples
     --------
@@ -428,31 +412,57 @@ def list_images(
     return sorted(unique)
 
 
-def _name_duplicates(records: list[dict[str, Any]]) -> None:
-    """Give every row a unique image_name; flag the later ones of a shared name."""
-    if not records:
-        return
-    abspaths = [os.path.abspath(r["path"]) for r in records]
+def unique_image_names(names: Sequence[str], paths: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Unique image names for files that may share a name across folders; the rule of
+    the images table's ``image_name``.
+
+    The first file of a name (in the order given) keeps it; each later one is named by its
+    path relative to the common folder of all the paths (``"101MEDIA/DJI_0001.JPG"``), or
+    by its whole path where that is taken too, and gets a message saying so.
+
+    Returns
+    -------
+    names, messages
+        The new names, and per file ``""`` or ``"duplicate name ..."``.
+
+    Examples
+    --------
+    >>> unique_image_names(["DJI_0001.JPG", "DJI_0001.JPG"],
+    ...                    ["DCIM/100MEDIA/DJI_0001.JPG", "DCIM/101MEDIA/DJI_0001.JPG"])[0]
+    ['DJI_0001.JPG', '101MEDIA/DJI_0001.JPG']
+    """
+    out, msgs = list(names), [""] * len(names)
+    if not out:
+        return out, msgs
+    abspaths = [os.path.abspath(p) for p in paths]
     try:
         root = os.path.commonpath(abspaths)
     except ValueError:  # different drives
         root = ""
-    if len(records) == 1 or root in abspaths:
+    if len(abspaths) == 1 or root in abspaths:
         root = os.path.dirname(root)
     first: dict[str, str] = {}
-    used = {r["image_name"] for r in records}
-    for r, ap in zip(records, abspaths):
-        name = r["image_name"]
+    used = set(out)
+    for i, (name, ap) in enumerate(zip(names, abspaths)):
         if name not in first:
-            first[name] = r["path"]
+            first[name] = paths[i]
             continue
         new = os.path.relpath(ap, root).replace(os.sep, "/") if root else ap.replace(os.sep, "/")
         if new in used:
             new = ap.replace(os.sep, "/")
         used.add(new)
-        r["image_name"] = new
-        msg = f"duplicate name {name!r} (first at {first[name]}); named {new!r} here"
-        r["error"] = f"{r['error']}; {msg}" if r["error"] else msg
+        out[i] = new
+        msgs[i] = f"duplicate name {name!r} (first at {first[name]}); named {new!r} here"
+    return out, msgs
+
+
+def _name_duplicates(records: list[dict[str, Any]]) -> None:
+    """Give every row a unique image_name; flag the later ones of a shared name."""
+    names, msgs = unique_image_names([r["image_name"] for r in records], [r["path"] for r in records])
+    for r, name, msg in zip(records, names, msgs):
+        r["image_name"] = name
+        if msg:
+            r["error"] = f"{r['error']}; {msg}" if r["error"] else msg
 
 
 def _pool_context():
@@ -518,7 +528,7 @@ def read_images(
     Returns
     -------
     pandas.DataFrame
-        The images table: columns :data:`IMAGE_COLUMNS` (described in this module's
+        The images table: the columns of :data:`heritage_survey.tables.IMAGES` (described in this module's
         docstring), one row per file, sorted by path, ``image_name`` unique.
 
     Raises
@@ -559,7 +569,7 @@ def read_images(
 
 def _to_frame(records: list[dict[str, Any]]) -> pd.DataFrame:
     cols: dict[str, Any] = {}
-    for name, dtype in IMAGE_COLUMNS.items():
+    for name, dtype in IMAGES.dtypes.items():
         values = [r[name] for r in records]
         if dtype == "datetime64[ns]":
             cols[name] = pd.Series(pd.to_datetime(values), dtype="datetime64[ns]")

@@ -22,7 +22,7 @@ import pandas as pd
 from ..errors import FileFormatError, FileReadError, ParameterError, TableError
 from ..georef import georeference, waypoints_of
 from ..tables import STATIONS, validate
-from ._xmlsafe import write_files_atomically
+from ._atomic import write_files_atomically
 
 __all__ = ["stations_geojson", "route_geojson", "write_geojson", "read_geojson"]
 

@@ -44,7 +44,8 @@ from ..georef import (
     ellipsoidal_from_egm96,
     prepare_export,
 )
-from ._xmlsafe import DEFAULT_LIMITS, ReadLimits, parse_xml, read_xml_file, read_zip_entries, write_files_atomically
+from ._xmlsafe import DEFAULT_LIMITS, ReadLimits, parse_xml, read_xml_file, read_zip_entries
+from ._atomic import write_files_atomically
 
 __all__ = ["write_kml", "read_kml", "MIS_NAMESPACE"]
 

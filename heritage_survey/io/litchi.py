@@ -24,7 +24,7 @@ import pandas as pd
 
 from ..errors import FileFormatError, FileReadError, MissionLimitError, ParameterError
 from ..georef import Takeoff, check_height_range, prepare_export
-from ._xmlsafe import write_files_atomically
+from ._atomic import write_files_atomically
 
 __all__ = ["write_litchi", "read_litchi", "LITCHI_HEADER", "split_sizes"]
 

@@ -50,7 +50,8 @@ from .._resources import jinja_environment
 from ..aircraft import get_aircraft
 from ..errors import FileFormatError, ParameterError, TableError
 from ..georef import Takeoff, check_height_range, egm96_heights, prepare_export
-from ._xmlsafe import DEFAULT_LIMITS, ReadLimits, parse_xml, read_zip_entries, write_files_atomically, zip_bytes
+from ._xmlsafe import DEFAULT_LIMITS, ReadLimits, parse_xml, read_zip_entries, zip_bytes
+from ._atomic import write_files_atomically
 
 __all__ = ["write_wpml", "read_wpml", "WPML_NAMESPACE", "KMZ_ENTRIES", "file_suffix"]
 

@@ -38,10 +38,10 @@ from ..camera import CAMERAS, Camera
 from ..errors import ParameterError
 from ..frame import LocalFrame
 from ..georef import Takeoff, egm96_heights
-from ..io.exif import IMAGE_COLUMNS
+from ..io.exif import unique_image_names
 from ..plan.clock import flight_order, flight_times
 from ..plan.route import RouteParams
-from ..tables import STATIONS, validate
+from ..tables import IMAGES, STATIONS, validate
 
 __all__ = ["GnssError", "simulate_flight", "TRUTH_COLUMNS"]
 
@@ -208,7 +208,7 @@ def simulate_flight(
     Returns
     -------
     DataFrame
-        The columns of :data:`heritage_survey.io.exif.IMAGE_COLUMNS`, one row per image,
+        The columns of :data:`heritage_survey.tables.IMAGES`, one row per image,
         sorted by path, plus :data:`TRUTH_COLUMNS`: ``true_shot_id`` (``""`` for an extra
         shot), ``true_kind`` (``shot``, ``duplicate``, ``stray``) and the true position.
 
@@ -356,16 +356,7 @@ def simulate_flight(
     number = np.arange(m) % 999 + 1
     names = [f"DJI_{k:04d}.JPG" for k in number]
     paths = [f"DCIM/{f}MEDIA/{nm}" for f, nm in zip(folder, names)]
-    errors = [""] * m
-    seen: dict[str, str] = {}
-    multi = m > 999
-    for i in range(m):
-        if names[i] in seen:
-            new = paths[i][len("DCIM/"):] if multi else paths[i]
-            errors[i] = f"duplicate name {names[i]!r} (first at {seen[names[i]]}); named {new!r} here"
-            names[i] = new
-        else:
-            seen[names[i]] = paths[i]
+    names, errors = unique_image_names(names, paths)
     times = (t0 + pd.to_timedelta(np.floor(ev_t_a), unit="s")).astype("datetime64[ns]")
     uuids = [str(uuid.UUID(bytes=rng.bytes(16), version=4)) for _ in range(m)]
 
@@ -385,7 +376,7 @@ def simulate_flight(
         "body_serial": [""] * m, "camera_serial": ["SIM0C6310R"] * m, "drone_serial": ["SIM0P4RTK"] * m,
         "capture_uuid": uuids, "band_name": [""] * m, "gps_source": ["exif"] * m, "error": errors,
     }
-    df = pd.DataFrame({k: pd.Series(v, dtype=IMAGE_COLUMNS[k]) if k != "time" else v for k, v in cols.items()})
+    df = pd.DataFrame({k: pd.Series(v, dtype=IMAGES.dtypes[k]) if k != "time" else v for k, v in cols.items()})
     shot_ids = st["shot_id"].to_numpy(dtype=object)
     df["true_shot_id"] = np.where(kind == "shot", shot_ids[ev_row_a] if m else [], "").astype(object)
     df["true_kind"] = kind
