@@ -24,7 +24,8 @@ from heritage_survey.demo import study_survey_params  # noqa: E402
 from heritage_survey.plan.route import route_plan  # noqa: E402
 from heritage_survey.safety import Obstacles, check_plan  # noqa: E402
 from heritage_survey.segment import SegmentParams  # noqa: E402
-from heritage_survey.survey import CleanParams, _default_route, _plan_part, plan_survey  # noqa: E402
+from heritage_survey.plan.parts import plan_part  # noqa: E402
+from heritage_survey.survey import CleanParams, default_route, plan_survey  # noqa: E402
 from heritage_survey.synthetic import TowerParams, yellow_crane_tower  # noqa: E402
 
 N = 2_000_000
@@ -58,10 +59,10 @@ def run(name: str, params: TowerParams, k: float) -> dict:
     with measure(trace_memory=False) as m:
         obstacles = Obstacles.from_points(pts)
         with measure(trace_memory=False) as mp:
-            tables = [_plan_part(str(r["name"]), plan.fits[str(r["name"])].best, r, sp, obstacles)
+            tables = [plan_part(str(r["name"]), plan.fits[str(r["name"])].best, r, sp, obstacles)
                       for _, r in plan.parts.iterrows()]
             stations = pd.concat(tables, ignore_index=True)
-        rp = _default_route(plan.surfaces, sp)
+        rp = default_route(plan.surfaces, sp)
         with measure(trace_memory=False) as mr:
             route = route_plan(stations, rp, obstacles=obstacles, clearance_m=sp.safety.clearance_m,
                                min_height_m=sp.safety.min_height_m)

@@ -21,7 +21,8 @@ from .safety import SafetySettings
 from .study import STUDY_INPUTS, StudyInputs, reproduce_case_study
 from .plan import taper_comparison
 from .surfaces import Cone
-from .survey import Survey, SurveyParams, is_roof
+from .plan.parts import is_roof
+from .survey import Survey, SurveyParams
 from .synthetic import yellow_crane_tower
 
 __all__ = ["DemoResult", "run_demo", "study_survey_params"]

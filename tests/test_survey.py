@@ -7,7 +7,8 @@ import pytest
 from heritage_survey.demo import study_survey_params
 from heritage_survey.errors import FileReadError, ParameterError
 from heritage_survey.safety import check_plan
-from heritage_survey.survey import Survey, SurveyParams, is_roof, plan_survey
+from heritage_survey.plan.parts import is_roof
+from heritage_survey.survey import Survey, SurveyParams, plan_survey
 from heritage_survey.synthetic import yellow_crane_tower
 
 pytestmark = pytest.mark.slow
@@ -130,22 +131,22 @@ def test_the_studys_pca_frame_plans_too_with_true_gimbal_pitches(cloud):
 
 def test_a_plane_facing_down_is_turned_up_keeping_its_rectangle():
     from heritage_survey.surfaces import Plane
-    from heritage_survey.survey import _face_up
+    from heritage_survey.plan.parts import face_up
 
     c, s = np.cos(np.radians(40.0)), np.sin(np.radians(40.0))
     down = Plane([0, 0, 10], [0, s, -c], [1, 0, 0], 8.0, 5.0)  # a roof fitted with its normal down
-    up = _face_up(down)
+    up = face_up(down)
     assert up.normal[2] > 0 and up.normal == pytest.approx(-down.normal)
     corners = lambda p: sorted(map(tuple, np.round([p.origin + a * p.u_axis * p.width_m + b * p.v_axis * p.height_m
                                                     for a in (0, 1) for b in (0, 1)], 9)))
     assert corners(up) == corners(down)
     facade = Plane([0, 0, 0], [1, 0, -0.2], [0, 1, 0], 8.0, 5.0)
-    assert _face_up(facade) is facade
+    assert face_up(facade) is facade
 
 
 def test_a_part_whose_axis_lies_flat_is_planned_from_its_plane_fit():
     from heritage_survey.surfaces import Plane, fit_surface
-    from heritage_survey.survey import _plannable
+    from heritage_survey.plan.parts import plannable_surface
 
     rng = np.random.default_rng(2)
     t = rng.uniform(0, np.pi, 20_000)  # a barrel vault: half a cylinder about the x axis
@@ -153,4 +154,4 @@ def test_a_part_whose_axis_lies_flat_is_planned_from_its_plane_fit():
     xyz = np.column_stack((x, 6 * np.cos(t), 10 + 6 * np.sin(t))) + rng.normal(0, 0.01, (20_000, 3))
     fit = fit_surface(xyz, axis_hint=(0, 0, 1))
     assert fit.kind == "cylinder"
-    assert isinstance(_plannable("V", fit), Plane)
+    assert isinstance(plannable_surface("V", fit), Plane)

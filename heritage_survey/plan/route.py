@@ -520,14 +520,8 @@ def route_plan(
 
     Examples
     --------
-    >>> import numpy as np, pandas as pd
-    >>> th = np.linspace(0, 2 * np.pi, 8, endpoint=False)
-    >>> ring = pd.DataFrame({"shot_id": [f"A-L0-S{j:03d}-center" for j in range(8)],
-    ...     "waypoint_id": [f"A-L0-S{j:03d}" for j in range(8)], "surface_id": "A",
-    ...     "surface_kind": "cylinder", "line": 0, "station": np.arange(8), "shot": "center",
-    ...     "x_m": 27 * np.cos(th), "y_m": 27 * np.sin(th), "z_m": 30.0, "dir_x": -np.cos(th),
-    ...     "dir_y": -np.sin(th), "dir_z": 0.0, "pitch_deg": 0.0, "target_x_m": np.nan,
-    ...     "target_y_m": np.nan, "target_z_m": np.nan, "distance_m": np.nan, "gsd_m": np.nan})
+    >>> from heritage_survey.synthetic import ring_stations
+    >>> ring = ring_stations(8, radius_m=27.0, z_m=30.0)
     >>> r = route_plan(ring, RouteParams(takeoff_xyz_m=(40.0, 0.0, 0.0)))
     >>> r.sorties[["sortie", "shots", "waypoints", "lines"]].to_dict("records")
     [{'sortie': 0, 'shots': 8, 'waypoints': 10, 'lines': 1}]

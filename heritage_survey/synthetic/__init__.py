@@ -22,11 +22,13 @@ error :class:`GnssError`, lives in :mod:`heritage_survey.synthetic.simulate` and
 from __future__ import annotations
 
 from .simulate import GnssError, simulate_flight
+from .stations import ring_stations
 from .buildings import hall_with_tower, two_storey_building, yellow_crane_tower
 from .params import FLAT_GROUND, HallTowerParams, Params, SiteParams, Terrain, TowerParams, TwoStoreyParams
 from .twin import GROUND, OUTLIER, Twin, TwinSample
 
 __all__ = [
+    "ring_stations",
     "GROUND",
     "OUTLIER",
     "Terrain",
