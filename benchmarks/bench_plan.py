@@ -25,6 +25,7 @@ from heritage_survey.plan.route import route_plan  # noqa: E402
 from heritage_survey.safety import Obstacles, check_plan  # noqa: E402
 from heritage_survey.segment import SegmentParams  # noqa: E402
 from heritage_survey.plan.parts import plan_part  # noqa: E402
+from heritage_survey.cloud import GroundParams  # noqa: E402
 from heritage_survey.survey import CleanParams, default_route, plan_survey  # noqa: E402
 from heritage_survey.synthetic import TowerParams, yellow_crane_tower  # noqa: E402
 
@@ -52,7 +53,7 @@ def run(name: str, params: TowerParams, k: float) -> dict:
     base = study_survey_params()
     sp = study_survey_params(safety=replace(base.safety, min_height_m=base.safety.min_height_m * k),
                              segment=SegmentParams(filter_m=1.0 * k, envelope_m=12.0 * k, min_part_m=3.0 * k),
-                             clean=CleanParams(ground_cell_m=1.0 * k))
+                             clean=CleanParams(ground=GroundParams(cell_m=1.0 * k)))
     with measure(trace_memory=False) as full:
         plan = plan_survey(cloud, sp)
     pts = plan.obstacle_points

@@ -24,7 +24,7 @@ heritage_survey.errors.ParameterError: parameter 'side_overlap' in plan_cylinder
 >>> as_points([[0, 0, 0], [1, float("nan"), 0]])
 Traceback (most recent call last):
 ...
-heritage_survey.errors.GeometryError: xyz holds 1 points with NaN or inf coordinates (first at rows 1); all coordinates must be finite
+heritage_survey.errors.GeometryError: xyz holds 1 point with NaN or inf coordinates (first at rows 1); all coordinates must be finite
 """
 
 from __future__ import annotations
@@ -36,13 +36,21 @@ import numpy as np
 
 from .errors import GeometryError, ParameterError
 
-__all__ = ["as_points", "fraction", "integer", "is_integer", "is_number", "non_negative", "number", "positive"]
+__all__ = ["as_points", "fraction", "integer", "is_integer", "is_number", "non_negative", "number", "overlap", "positive", "require"]
 
 _CHUNK = 1 << 20  # rows per chunk of the finite-coordinates scan (bounded memory on huge clouds)
 
 
+def _scalar(v: Any) -> Any:
+    """A 0-d numeric numpy array as its Python number; anything else as it is."""
+    if isinstance(v, np.ndarray) and v.ndim == 0 and v.dtype.kind in "iuf":
+        return v.item()
+    return v
+
+
 def is_number(v: Any) -> bool:
-    """A real, finite number (not a bool)."""
+    """A real, finite number (not a bool); a 0-d numeric array counts as its number."""
+    v = _scalar(v)
     return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
             and math.isfinite(float(v)))
 
@@ -50,6 +58,13 @@ def is_number(v: Any) -> bool:
 def is_integer(v: Any) -> bool:
     """An integer (not a bool)."""
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def require(ok: bool, name: str, value: Any, valid: str, where: str | None = None) -> None:
+    """Raise a :class:`ParameterError` for ``name`` unless ``ok``: for the checks the
+    functions below do not cover (a choice among words, a relation between parameters)."""
+    if not ok:
+        raise ParameterError(name, value, valid, where=where)
 
 
 def number(name: str, value: Any, *, where: str | None = None, low: float | None = None, high: float | None = None,
@@ -63,12 +78,13 @@ def number(name: str, value: Any, *, where: str | None = None, low: float | None
     if low is not None and high is not None and not low_open and not high_open:
         valid = f"a number in [{low:g}, {high:g}]"
     else:
-        valid = "a finite number" + (f" {lo}" if lo else "") + (f" and {hi}" if lo and hi else f" {hi}" if hi else "")
+        valid = ("a number" + (f" {lo}" if lo else "") + (f" and {hi}" if lo and hi else f" {hi}" if hi else "")
+                 if lo or hi else "a finite number")
     if allow_none:
         valid += " or None"
     if not is_number(value):
         raise ParameterError(name, value, valid, where=where)
-    v = float(value)
+    v = float(_scalar(value))
     if low is not None and (v < low or (low_open and v == low)):
         raise ParameterError(name, value, valid, where=where)
     if high is not None and (v > high or (high_open and v == high)):
@@ -89,6 +105,13 @@ def non_negative(name: str, value: Any, *, where: str | None = None, allow_none:
 def fraction(name: str, value: Any, *, where: str | None = None, high_open: bool = False) -> float:
     """A number in [0, 1] (or [0, 1) where ``high_open``)."""
     return number(name, value, where=where, low=0.0, high=1.0, high_open=high_open)  # type: ignore[return-value]
+
+
+def overlap(name: str, value: Any, *, where: str | None = None) -> float:
+    """An overlap between images or lines: a fraction in [0, 1)."""
+    if not is_number(value) or not 0.0 <= float(_scalar(value)) < 1.0:
+        raise ParameterError(name, value, "a fraction in [0, 1), e.g. 0.64 for 64 %", where=where)
+    return float(_scalar(value))
 
 
 def integer(name: str, value: Any, *, where: str | None = None, low: int | None = None,
@@ -141,7 +164,7 @@ def as_points(xyz: Any, name: str = "xyz", *, where: str | None = None, cloud_ok
             n_bad += int(bad.sum())
             bad_rows.extend((i + np.flatnonzero(bad)[:5 - len(bad_rows)]).tolist())
     if n_bad:
-        raise GeometryError(f"{name} holds {n_bad} points with NaN or inf coordinates (first at rows "
+        raise GeometryError(f"{name} holds {n_bad} point{'s' if n_bad != 1 else ''} with NaN or inf coordinates (first at rows "
                             f"{', '.join(map(str, bad_rows[:5]))}); all coordinates must be finite")
     if len(a) < min_points:
         raise GeometryError(f"{name} has {len(a)} points; at least {min_points} are needed")

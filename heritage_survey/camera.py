@@ -24,6 +24,7 @@ from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
+from ._checks import integer, positive
 from .errors import ParameterError, PlanningError
 
 __all__ = ["Camera", "Footprint", "FieldOfView", "CAMERAS"]
@@ -52,22 +53,6 @@ class FieldOfView(NamedTuple):
 
     horizontal_deg: float
     vertical_deg: float
-
-
-def _positive(name: str, value: object, where: str) -> float:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "a finite number > 0", where=where) from None
-    if not (math.isfinite(v) and v > 0):
-        raise ParameterError(name, value, "a finite number > 0", where=where)
-    return v
-
-
-def _positive_int(name: str, value: object, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) <= 0:
-        raise ParameterError(name, value, "an integer > 0", where=where)
-    return int(value)
 
 
 @dataclass(frozen=True)
@@ -129,9 +114,9 @@ class Camera:
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError("name", self.name, "a non-empty string")
         for f in ("focal_mm", "sensor_width_mm", "sensor_height_mm"):
-            object.__setattr__(self, f, _positive(f, getattr(self, f), where))
+            object.__setattr__(self, f, positive(f, getattr(self, f), where=where))
         for f in ("image_width_px", "image_height_px"):
-            object.__setattr__(self, f, _positive_int(f, getattr(self, f), where))
+            object.__setattr__(self, f, integer(f, getattr(self, f), where=where, low=1))
         for f in ("pitch_min_deg", "pitch_max_deg"):
             v = getattr(self, f)
             try:

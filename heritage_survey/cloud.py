@@ -15,12 +15,13 @@ or the anchor's up for a local east-north-up cloud.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field, replace
-from typing import NamedTuple
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 import pyproj
 
+from ._checks import integer, non_negative, positive
 from .errors import CRSError, GeometryError, ParameterError
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "statistical_outlier_index",
     "remove_ground",
     "ground_mask",
+    "GroundParams",
 ]
 
 logger = logging.getLogger(__name__)
@@ -188,56 +190,16 @@ class PointCloud:
         """See :func:`statistical_outlier_index`."""
         return statistical_outlier_index(self, nb_neighbors, std_ratio)
 
-    def ground_mask(
-        self,
-        *,
-        cell_m: float = 1.0,
-        height_m: float = 0.5,
-        max_window_m: float = 40.0,
-        slope: float = 0.3,
-        max_dh_m: float = 3.0,
-    ) -> np.ndarray:
+    def ground_mask(self, params: "GroundParams | None" = None, **overrides: Any) -> np.ndarray:
         """See :func:`ground_mask`."""
-        return ground_mask(
-            self, cell_m=cell_m, height_m=height_m, max_window_m=max_window_m, slope=slope, max_dh_m=max_dh_m
-        )
+        return ground_mask(self, params, **overrides)
 
-    def remove_ground(
-        self,
-        *,
-        cell_m: float = 1.0,
-        height_m: float = 0.5,
-        max_window_m: float = 40.0,
-        slope: float = 0.3,
-        max_dh_m: float = 3.0,
-    ) -> "PointCloud":
+    def remove_ground(self, params: "GroundParams | None" = None, **overrides: Any) -> "PointCloud":
         """See :func:`remove_ground`."""
-        return remove_ground(
-            self, cell_m=cell_m, height_m=height_m, max_window_m=max_window_m, slope=slope, max_dh_m=max_dh_m
-        )
+        return remove_ground(self, params, **overrides)
 
 
 # -- parameter checks --------------------------------------------------------------
-
-
-def _positive(name: str, value: object, *, where: str | None = None) -> float:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "a finite number > 0", where=where) from None
-    if not (np.isfinite(v) and v > 0):
-        raise ParameterError(name, value, "a finite number > 0", where=where)
-    return v
-
-
-def _non_negative(name: str, value: object, *, where: str | None = None) -> float:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "a finite number >= 0", where=where) from None
-    if not (np.isfinite(v) and v >= 0):
-        raise ParameterError(name, value, "a finite number >= 0", where=where)
-    return v
 
 
 def _check_cloud(cloud: object, where: str) -> "PointCloud":
@@ -294,7 +256,7 @@ def voxel_downsample(cloud: PointCloud, voxel_m: float) -> PointCloud:
     (True, 32650)
     """
     cloud = _check_cloud(cloud, "voxel_downsample")
-    voxel_m = _positive("voxel_m", voxel_m, where="voxel_downsample")
+    voxel_m = positive("voxel_m", voxel_m, where="voxel_downsample")
     lo = cloud.xyz.min(axis=0)
     shifted = cloud.xyz - lo
     span = float(shifted.max()) if len(cloud) else 0.0
@@ -348,13 +310,12 @@ def statistical_outlier_index(cloud: PointCloud, nb_neighbors: int = 20, std_rat
     """
     cloud = _check_cloud(cloud, "statistical_outlier_index")
     where = "remove_statistical_outliers"
-    if isinstance(nb_neighbors, bool) or not isinstance(nb_neighbors, (int, np.integer)) or nb_neighbors < 1:
-        raise ParameterError("nb_neighbors", nb_neighbors, "an integer >= 1", where=where)
+    integer("nb_neighbors", nb_neighbors, low=1, where=where)
     if nb_neighbors >= len(cloud):
         raise ParameterError(
             "nb_neighbors", nb_neighbors, f"an integer < the number of points ({len(cloud)})", where=where
         )
-    std_ratio = _positive("std_ratio", std_ratio, where=where)
+    std_ratio = positive("std_ratio", std_ratio, where=where)
     lo = cloud.xyz.min(axis=0)
     _, index = _o3d_cloud(cloud.xyz - lo, None).remove_statistical_outlier(int(nb_neighbors), std_ratio)
     return np.sort(np.asarray(index, dtype=np.int64))
@@ -401,15 +362,64 @@ def _windows(max_window_cells: int) -> list[int]:
     return out
 
 
-def ground_mask(
-    cloud: PointCloud,
-    *,
-    cell_m: float = 1.0,
-    height_m: float = 0.5,
-    max_window_m: float = 40.0,
-    slope: float = 0.3,
-    max_dh_m: float = 3.0,
-) -> np.ndarray:
+@dataclass(frozen=True)
+class GroundParams:
+    """The progressive morphological ground filter's parameters (:func:`ground_mask`).
+
+    Parameters
+    ----------
+    cell_m
+        Raster cell, metres (> 0); about the ground point spacing or a little more.
+    height_m
+        Points higher than this above the terrain are kept as non-ground (>= 0).
+    max_window_m
+        Largest window, metres (>= 3 cells): wider than the widest building to remove
+        from the terrain, narrower than the terrain's features.
+    slope
+        Terrain slope tolerated between windows, m/m (>= 0).
+    max_dh_m
+        Cap on the elevation-difference threshold, metres (> 0): lower than the
+        lowest building part to separate from the terrain.
+
+    Examples
+    --------
+    >>> GroundParams(cell_m=0.5).max_window_m
+    40.0
+    >>> GroundParams(max_window_m=1.0)
+    Traceback (most recent call last):
+    ...
+    heritage_survey.errors.ParameterError: parameter 'max_window_m' in GroundParams is 1.0; expected a number >= 3 * cell_m = 3
+    """
+
+    cell_m: float = 1.0
+    height_m: float = 0.5
+    max_window_m: float = 40.0
+    slope: float = 0.3
+    max_dh_m: float = 3.0
+
+    def __post_init__(self) -> None:
+        where = "GroundParams"
+        for name in ("cell_m", "max_window_m", "max_dh_m"):
+            object.__setattr__(self, name, positive(name, getattr(self, name), where=where))
+        for name in ("height_m", "slope"):
+            object.__setattr__(self, name, non_negative(name, getattr(self, name), where=where))
+        if self.max_window_m < 3 * self.cell_m:
+            raise ParameterError("max_window_m", self.max_window_m, f"a number >= 3 * cell_m = {3 * self.cell_m:g}",
+                                 where=where)
+
+
+def _ground_params(params: GroundParams | None, overrides: dict[str, Any], where: str) -> GroundParams:
+    if params is not None and not isinstance(params, GroundParams):
+        raise ParameterError("params", type(params).__name__, "a GroundParams or None", where=where)
+    unknown = sorted(set(overrides) - {f.name for f in fields(GroundParams)})
+    if unknown:
+        raise ParameterError(unknown[0], overrides[unknown[0]],
+                             "one of the GroundParams fields: " + ", ".join(f.name for f in fields(GroundParams)),
+                             where=where)
+    return replace(params or GroundParams(), **overrides)
+
+
+def ground_mask(cloud: PointCloud, params: GroundParams | None = None, **overrides: Any) -> np.ndarray:
     """Which points are terrain: a progressive morphological filter on a z-minimum raster.
 
     The points are binned on a horizontal grid of ``cell_m`` cells and the lowest z of
@@ -432,18 +442,9 @@ def ground_mask(
     ----------
     cloud
         The cloud, in a projected CRS or a local east-north-up frame (metres).
-    cell_m
-        Raster cell, metres (> 0); about the ground point spacing or a little more.
-    height_m
-        Points higher than this above the terrain are kept as non-ground (>= 0).
-    max_window_m
-        Largest window, metres (>= 3 cells): wider than the widest building to remove
-        from the terrain, narrower than the terrain's features.
-    slope
-        Terrain slope tolerated between windows, m/m (>= 0).
-    max_dh_m
-        Cap on the elevation-difference threshold, metres (> 0): lower than the
-        lowest building part to separate from the terrain.
+    params, overrides
+        The filter's parameters (:class:`GroundParams`; default ``GroundParams()``), and any
+        of its fields to change (``cell_m=0.5``).
 
     Returns
     -------
@@ -474,13 +475,8 @@ def ground_mask(
 
     where = "ground_mask"
     cloud = _check_cloud(cloud, where)
-    cell_m = _positive("cell_m", cell_m, where=where)
-    height_m = _non_negative("height_m", height_m, where=where)
-    max_window_m = _positive("max_window_m", max_window_m, where=where)
-    slope = _non_negative("slope", slope, where=where)
-    max_dh_m = _positive("max_dh_m", max_dh_m, where=where)
-    if max_window_m < 3 * cell_m:
-        raise ParameterError("max_window_m", max_window_m, f"a number >= 3 * cell_m = {3 * cell_m:g}", where=where)
+    p = _ground_params(params, overrides, where)
+    cell_m, height_m, max_window_m, slope, max_dh_m = p.cell_m, p.height_m, p.max_window_m, p.slope, p.max_dh_m
     _check_vertical(cloud, where)
 
     xyz = cloud.xyz
@@ -543,15 +539,7 @@ def ground_mask(
     return mask
 
 
-def remove_ground(
-    cloud: PointCloud,
-    *,
-    cell_m: float = 1.0,
-    height_m: float = 0.5,
-    max_window_m: float = 40.0,
-    slope: float = 0.3,
-    max_dh_m: float = 3.0,
-) -> PointCloud:
+def remove_ground(cloud: PointCloud, params: GroundParams | None = None, **overrides: Any) -> PointCloud:
     """A new cloud without the terrain points (see :func:`ground_mask` for the method
     and the parameters).
 
@@ -571,12 +559,11 @@ def remove_ground(
     >>> len(remove_ground(pc, max_window_m=20)) == len(roof)
     True
     """
-    mask = ground_mask(
-        cloud, cell_m=cell_m, height_m=height_m, max_window_m=max_window_m, slope=slope, max_dh_m=max_dh_m
-    )
+    p = _ground_params(params, overrides, "remove_ground")
+    mask = ground_mask(cloud, p)
     if mask.all():
         raise GeometryError(
             f"remove_ground: all {len(cloud)} points{f' of {cloud.source}' if cloud.source else ''} are terrain "
-            f"(nothing stands more than height_m={height_m} above it)"
+            f"(nothing stands more than height_m={p.height_m} above it)"
         )
     return cloud.select(~mask)

@@ -31,6 +31,7 @@ import pandas as pd
 import pyproj
 
 from .cloud import Anchor, PointCloud, as_crs
+from ._checks import as_points
 from .errors import CRSError, GeometryError, ParameterError
 
 __all__ = ["LocalFrame", "principal_frame", "cloud_to_local", "WGS84_3D"]
@@ -51,18 +52,6 @@ def _enu_pipeline(lon: float, lat: float, h: float) -> pyproj.Transformer:
         "+step +proj=cart +ellps=WGS84 "
         f"+step +proj=topocentric +ellps=WGS84 +lon_0={lon!r} +lat_0={lat!r} +h_0={h!r}"
     )
-
-
-def _as_points(xyz: Any, name: str) -> np.ndarray:
-    a = np.asarray(xyz, dtype=np.float64)
-    if a.ndim == 1 and a.shape[0] == 3:
-        a = a.reshape(1, 3)
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise GeometryError(f"{name} must be an (N, 3) array, got shape {a.shape}")
-    if not np.isfinite(a).all():
-        bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
-        raise GeometryError(f"{name} has non-finite coordinates at rows {bad[:5].tolist()}")
-    return a
 
 
 def _run_chunked(func, a: np.ndarray) -> np.ndarray:
@@ -232,15 +221,15 @@ class LocalFrame:
 
     def to_local(self, xyz_crs: Any) -> np.ndarray:
         """Cloud coordinates (N, 3) -> local (N, 3), metres."""
-        return _run_chunked(self._cloud_chunk_to_local, _as_points(xyz_crs, "xyz_crs"))
+        return _run_chunked(self._cloud_chunk_to_local, as_points(xyz_crs, "xyz_crs"))
 
     def from_local(self, xyz_local: Any) -> np.ndarray:
         """Local (N, 3) -> cloud coordinates (N, 3)."""
-        return _run_chunked(self._local_chunk_to_cloud, _as_points(xyz_local, "xyz_local"))
+        return _run_chunked(self._local_chunk_to_cloud, as_points(xyz_local, "xyz_local"))
 
     def to_wgs84(self, xyz_local: Any) -> pd.DataFrame:
         """Local (N, 3) -> table ``lon, lat, h_ellps_m`` (WGS84, degrees and ellipsoidal metres)."""
-        a = _as_points(xyz_local, "xyz_local")
+        a = as_points(xyz_local, "xyz_local")
         enu = a @ self.rotation
         lon, lat, h = self._enu.transform(enu[:, 0], enu[:, 1], enu[:, 2], direction="INVERSE", errcheck=True)
         return pd.DataFrame({"lon": np.asarray(lon, float), "lat": np.asarray(lat, float), "h_ellps_m": np.asarray(h, float)})
@@ -260,7 +249,7 @@ class LocalFrame:
     # ------------------------------------------------------------------ directions
     def local_to_enu_vectors(self, v_local: Any) -> np.ndarray:
         """Rotate direction vectors (N, 3) from local into ENU at the origin."""
-        return _as_points(v_local, "v_local") @ self.rotation
+        return as_points(v_local, "v_local") @ self.rotation
 
     def heading_deg(self, v_local: Any) -> np.ndarray:
         """Heading of directions (N, 3): clockwise from true north, in (-180, 180].
@@ -283,7 +272,7 @@ class LocalFrame:
     def with_origin(self, xyz_local: Any) -> "LocalFrame":
         """The same axes with the origin moved to a point given in this frame, e.g.
         ``frame.with_origin([0, 0, -0.4])`` lowers the foot by 0.4 m."""
-        o = _as_points(xyz_local, "xyz_local")[0]
+        o = as_points(xyz_local, "xyz_local")[0]
         origin_cloud = self.from_local(o.reshape(1, 3))[0]
         ref = LocalFrame(origin_cloud, np.eye(3), crs=self.crs, anchor=self.anchor, mode="enu")
         enu_self = LocalFrame(self.origin, np.eye(3), crs=self.crs, anchor=self.anchor, mode="enu")

@@ -13,7 +13,6 @@ Everything is in the local frame (metres, z up, z = 0 at the building's foot).
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
@@ -21,6 +20,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
+from ._checks import as_points, integer, non_negative, number, positive
 from .errors import GeometryError, ParameterError, TableError, UnsafePlanError
 from .tables import STATIONS, validate
 
@@ -47,22 +47,6 @@ _LEG_TOLERANCE_M = 1e-3
 _REFINE = 8
 #: Rounding slack of the gimbal check (as in heritage_survey.camera).
 _PITCH_EPS_DEG = 1e-9
-
-
-def _opt_float(name: str, v: Any, *, lo: float | None = None, hi: float | None = None,
-               strict_lo: bool = False, allow_none: bool = True) -> float | None:
-    if v is None:
-        if allow_none:
-            return None
-        raise ParameterError(name, v, "a finite number")
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-        raise ParameterError(name, v, "a finite number" + (" or None (no limit)" if allow_none else ""))
-    f = float(v)
-    if lo is not None and (f < lo or (strict_lo and f == lo)):
-        raise ParameterError(name, v, f"a number {'>' if strict_lo else '>='} {lo}")
-    if hi is not None and f > hi:
-        raise ParameterError(name, v, f"a number <= {hi}")
-    return f
 
 
 @dataclass(frozen=True)
@@ -92,7 +76,7 @@ class SafetySettings:
     >>> SafetySettings(leg_step_m=0)
     Traceback (most recent call last):
     ...
-    heritage_survey.errors.ParameterError: parameter 'leg_step_m' is 0; expected a number > 0.0
+    heritage_survey.errors.ParameterError: parameter 'leg_step_m' in SafetySettings is 0; expected a number > 0
     """
 
     clearance_m: float = 5.0
@@ -105,12 +89,15 @@ class SafetySettings:
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        set_("clearance_m", _opt_float("clearance_m", self.clearance_m, lo=0.0, allow_none=False))
-        set_("min_height_m", _opt_float("min_height_m", self.min_height_m))
-        set_("max_height_m", _opt_float("max_height_m", self.max_height_m))
-        set_("leg_step_m", _opt_float("leg_step_m", self.leg_step_m, lo=0.0, strict_lo=True, allow_none=False))
-        set_("pitch_min_deg", _opt_float("pitch_min_deg", self.pitch_min_deg, lo=-180.0, hi=180.0))
-        set_("pitch_max_deg", _opt_float("pitch_max_deg", self.pitch_max_deg, lo=-180.0, hi=180.0))
+        w = "SafetySettings"
+        set_("clearance_m", non_negative("clearance_m", self.clearance_m, where=w))
+        set_("min_height_m", number("min_height_m", self.min_height_m, allow_none=True, where=w))
+        set_("max_height_m", number("max_height_m", self.max_height_m, allow_none=True, where=w))
+        set_("leg_step_m", positive("leg_step_m", self.leg_step_m, where=w))
+        set_("pitch_min_deg", number("pitch_min_deg", self.pitch_min_deg, low=-180.0, high=180.0, allow_none=True,
+                                     where=w))
+        set_("pitch_max_deg", number("pitch_max_deg", self.pitch_max_deg, low=-180.0, high=180.0, allow_none=True,
+                                     where=w))
         if self.min_height_m is not None and self.max_height_m is not None and self.max_height_m <= self.min_height_m:
             raise ParameterError("max_height_m", self.max_height_m, f"a height > min_height_m={self.min_height_m}")
         if (self.pitch_min_deg is not None and self.pitch_max_deg is not None
@@ -118,9 +105,7 @@ class SafetySettings:
             raise ParameterError("pitch_max_deg", self.pitch_max_deg, f"an angle >= pitch_min_deg={self.pitch_min_deg}")
         mw = self.max_waypoints
         if mw is not None:
-            if isinstance(mw, bool) or not isinstance(mw, (int, np.integer)) or mw < 1:
-                raise ParameterError("max_waypoints", mw, "an integer >= 1 or None (no limit)")
-            set_("max_waypoints", int(mw))
+            set_("max_waypoints", integer("max_waypoints", mw, low=1, where=w))
 
     @classmethod
     def for_camera(cls, camera: Any, **kw: Any) -> "SafetySettings":
@@ -157,21 +142,6 @@ class LegClearance(NamedTuple):
 
     clearance_m: np.ndarray
     worst_xyz: np.ndarray
-
-
-def _as_points(xyz: Any, name: str) -> np.ndarray:
-    if hasattr(xyz, "xyz") and not isinstance(xyz, np.ndarray):
-        raise ParameterError(name, type(xyz).__name__,
-                             "an (N, 3) array in the local frame (use frame.cloud_to_local(cloud, frame))")
-    try:
-        a = np.asarray(xyz, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ParameterError(name, type(xyz).__name__, "an (N, 3) array of numbers") from None
-    if a.ndim == 1 and a.shape[0] == 3:
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ParameterError(name, f"array of shape {a.shape}", "an (N, 3) array")
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -236,14 +206,14 @@ class Obstacles:
         >>> float(obs.clearance_m([[3.0, 4.0, 0.0]])[0])
         5.0
         """
-        a = _as_points(xyz_local, "xyz_local")
+        a = as_points(xyz_local, "xyz_local")
         if len(a) == 0:
             raise GeometryError("obstacle cloud is empty; give the coarse cloud's points in the local frame")
         bad = ~np.isfinite(a).all(axis=1)
         if bad.any():
             raise GeometryError(f"obstacle cloud has {int(bad.sum())} points with NaN or inf coordinates "
                                 f"(first at row {int(np.flatnonzero(bad)[0])}); drop them first")
-        v = _opt_float("voxel_m", voxel_m, lo=0.0, strict_lo=True)
+        v = positive("voxel_m", voxel_m, allow_none=True)
         lo, hi = a.min(axis=0), a.max(axis=0)
         margin = 0.0
         pts = a
@@ -265,7 +235,7 @@ class Obstacles:
     def clearance_m(self, xyz: Any, *, upper_bound_m: float = np.inf) -> np.ndarray:
         """Distance from each point to the nearest obstacle point (minus :attr:`margin_m`);
         ``inf`` where it exceeds ``upper_bound_m`` (a bound speeds the search up)."""
-        q = _as_points(xyz, "xyz")
+        q = as_points(xyz, "xyz")
         if len(q) == 0:
             return np.empty(0)
         ub = upper_bound_m + self.margin_m if np.isfinite(upper_bound_m) else np.inf
@@ -292,12 +262,12 @@ class Obstacles:
         >>> round(float(r.clearance_m[0]), 3), r.worst_xyz[0].round(3).tolist()
         (2.0, [0.0, 2.0, 0.0])
         """
-        a = _as_points(starts, "starts")
-        b = _as_points(ends, "ends")
+        a = as_points(starts, "starts")
+        b = as_points(ends, "ends")
         if a.shape != b.shape:
             raise ParameterError("ends", f"shape {b.shape}", f"the shape of starts, {a.shape}")
-        limit = _opt_float("limit_m", limit_m, lo=0.0, allow_none=False)
-        step = _opt_float("step_m", step_m, lo=0.0, strict_lo=True, allow_none=False)
+        limit = non_negative("limit_m", limit_m)
+        step = positive("step_m", step_m)
         nleg = len(a)
         best = np.full(nleg, np.inf)
         worst = np.full((nleg, 3), np.nan)
@@ -519,7 +489,7 @@ def check_plan(
         raise ParameterError("settings", type(settings).__name__, "a SafetySettings")
     takeoff = None
     if takeoff_xyz_m is not None:
-        takeoff = _as_points(takeoff_xyz_m, "takeoff_xyz_m")
+        takeoff = as_points(takeoff_xyz_m, "takeoff_xyz_m")
         if takeoff.shape != (1, 3) or not np.isfinite(takeoff).all():
             raise ParameterError("takeoff_xyz_m", takeoff_xyz_m, "one finite (x, y, z) point in the local frame")
         takeoff = takeoff[0]

@@ -21,7 +21,7 @@ import pandas as pd
 
 from . import cloud as _cloud
 from .camera import CAMERAS, Camera
-from .cloud import PointCloud
+from .cloud import GroundParams, PointCloud
 from .errors import FileReadError, ParameterError, PlanningError
 from .frame import LocalFrame, principal_frame
 from .plan.parts import plan_part, plannable_surface
@@ -45,14 +45,22 @@ class CleanParams:
     Outliers are removed from every use of the cloud (also the obstacle model of the
     safety checks); the ground is removed only for the frame and the segmentation (it
     stays an obstacle).
+
+    Parameters
+    ----------
+    outliers, nb_neighbors, std_ratio
+        Statistical outlier removal (:func:`heritage_survey.cloud.remove_statistical_outliers`).
+    ground
+        The ground filter's parameters (:class:`~heritage_survey.cloud.GroundParams`), or
+        None to keep the ground in the frame and the segmentation.
+    voxel_m
+        Voxel size of a downsampling done first, or None.
     """
 
     outliers: bool = True
     nb_neighbors: int = 20
     std_ratio: float = 2.0
-    ground: bool = True
-    ground_cell_m: float = 1.0
-    ground_height_m: float = 0.5
+    ground: GroundParams | None = field(default_factory=GroundParams)
     voxel_m: float | None = None
 
 
@@ -183,9 +191,9 @@ def _clean(cloud: PointCloud, p: CleanParams | None) -> tuple[PointCloud, PointC
         c = _cloud.voxel_downsample(c, p.voxel_m)
     if p.outliers:
         c = _cloud.remove_statistical_outliers(c, nb_neighbors=p.nb_neighbors, std_ratio=p.std_ratio)
-    if not p.ground:
+    if p.ground is None:
         return c, c, None
-    g = _cloud.ground_mask(c, cell_m=p.ground_cell_m, height_m=p.ground_height_m)
+    g = _cloud.ground_mask(c, p.ground)
     return c, c.select(~g), c.xyz[g]
 
 

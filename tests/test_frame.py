@@ -128,7 +128,7 @@ def test_bad_input_errors():
     f = LocalFrame.from_enu(*TOWER, crs="EPSG:4547")
     with pytest.raises(CRSError, match="transform the cloud first"):
         cloud_to_local(PointCloud(tower_points(100), crs="EPSG:32650"), f)
-    with pytest.raises(GeometryError, match="non-finite"):
+    with pytest.raises(GeometryError, match="1 point with NaN or inf coordinates"):
         f.to_local([[np.nan, 0, 0]])
     with pytest.raises(ParameterError, match="lat"):
         f.from_wgs84([30.5], [114.3], [0.0])  # latitude first by mistake

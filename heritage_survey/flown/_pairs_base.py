@@ -20,6 +20,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy.spatial import cKDTree
 
+from .._checks import integer, number
 from ..errors import ParameterError, TableError
 from ..tables import Column, TableSchema, validate
 
@@ -44,15 +45,11 @@ _STR = pd.StringDtype("pyarrow", na_value=np.nan)
 
 
 def _int(name: str, v: object, low: int, where: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
-        raise ParameterError(name, v, f"an integer >= {low}", where=where)
-    return int(v)
+    return integer(name, v, low=low, where=where)  # type: ignore[return-value]
 
 
 def _num(name: str, v: object, where: str, *, low: float, high: float = math.inf) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not (low <= v <= high):
-        raise ParameterError(name, v, f"a number in [{low}, {high}]", where=where)
-    return float(v)
+    return number(name, v, low=low, high=None if math.isinf(high) else high, where=where)  # type: ignore[return-value]
 
 
 # ----------------------------------------------------------------------------- images

@@ -51,7 +51,6 @@ noted per image (``match_note``), counted in ``JoinResult.checks`` and never rai
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -60,6 +59,7 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from .sequence import _col, _match_sequence, _resolve_duplicates, _sequence_order, _stats
+from .._checks import integer, number, positive, require
 from ..errors import ParameterError, TableError
 from ..frame import LocalFrame
 from ..plan.route import RouteParams
@@ -159,27 +159,16 @@ class JoinParams:
             ("use_times", isinstance(self.use_times, bool), "True or False"),
             ("route", self.route is None or isinstance(self.route, RouteParams), "a RouteParams or None"),
         ):
-            if not ok:
-                raise ParameterError(name, getattr(self, name), valid, where=w)
-        for name, lo_open in (("position_tolerance_m", True), ("pitch_tolerance_deg", True),
-                              ("takeoff_h_ellps_m", None), ("gnss_white_sd_m", True)):
-            v = getattr(self, name)
-            if v is None:
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (lo_open and v <= 0):
-                raise ParameterError(name, v, "None or a finite number" + (" > 0" if lo_open else ""), where=w)
-        for name in ("ambiguity_fraction", "position_grade", "gnss_sd_m", "drift_time_s",
-                     "max_offset_m", "miss_rate", "extra_rate", "gap_s", "time_cap"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ParameterError(name, v, "a finite number > 0", where=w)
+            require(ok, name, getattr(self, name), valid, where=w)
+        for name in ("position_tolerance_m", "pitch_tolerance_deg", "gnss_white_sd_m"):
+            positive(name, getattr(self, name), allow_none=True, where=w)
+        number("takeoff_h_ellps_m", self.takeoff_h_ellps_m, allow_none=True, where=w)
+        for name in ("position_grade", "gnss_sd_m", "drift_time_s", "max_offset_m", "gap_s", "time_cap"):
+            positive(name, getattr(self, name), where=w)
         for name in ("miss_rate", "extra_rate", "ambiguity_fraction"):
-            if getattr(self, name) >= 1:
-                raise ParameterError(name, getattr(self, name), "a fraction in (0, 1)", where=w)
+            number(name, getattr(self, name), low=0.0, high=1.0, low_open=True, high_open=True, where=w)
         for name, lo in (("max_skip", 0), ("beam", 1), ("smooth_window", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise ParameterError(name, v, f"an integer >= {lo}", where=w)
+            integer(name, getattr(self, name), low=lo, where=w)
 
 
 @dataclass(frozen=True, eq=False)

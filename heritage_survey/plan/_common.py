@@ -27,6 +27,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from .._checks import positive
 from ..camera import Camera
 from ..errors import ParameterError
 from ..surfaces import Cone, Cylinder, Plane
@@ -35,8 +36,6 @@ from ..tables import STATIONS, validate
 __all__ = [
     "EXTRA_COLUMNS",
     "resolve_distance",
-    "check_positive",
-    "check_fraction",
     "check_surface_id",
     "check_camera",
     "check_bool",
@@ -62,28 +61,6 @@ _ID_RE = re.compile(r"^[A-Za-z0-9_]+$")
 
 
 # ---------------------------------------------------------------------- validation
-def check_positive(name: str, value: object, *, where: str | None = None) -> float:
-    """``value`` as a float > 0, else :class:`ParameterError`."""
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "a finite number > 0", where=where) from None
-    if isinstance(value, bool) or not (math.isfinite(v) and v > 0):
-        raise ParameterError(name, value, "a finite number > 0", where=where)
-    return v
-
-
-def check_fraction(name: str, value: object, *, where: str | None = None) -> float:
-    """An overlap fraction in [0, 1), else :class:`ParameterError`."""
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "a fraction in [0, 1), e.g. 0.64 for 64 %", where=where) from None
-    if isinstance(value, bool) or not (math.isfinite(v) and 0.0 <= v < 1.0):
-        raise ParameterError(name, value, "a fraction in [0, 1), e.g. 0.64 for 64 %", where=where)
-    return v
-
-
 def check_bool(name: str, value: object, *, where: str | None = None) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ParameterError(name, value, "True or False", where=where)
@@ -116,8 +93,8 @@ def resolve_distance(camera: Camera, distance_m: object, gsd_m: object, *, where
             where=where,
         )
     if distance_m is not None:
-        return check_positive("distance_m", distance_m, where=where)
-    g = check_positive("gsd_m", gsd_m, where=where)
+        return positive("distance_m", distance_m, where=where)
+    g = positive("gsd_m", gsd_m, where=where)
     return float(camera.distance_for_gsd(g))
 
 

@@ -25,6 +25,7 @@ from ..camera import Camera
 from ..errors import ParameterError, PlanningError
 from ..surfaces import Cone
 from . import _common as C
+from .._checks import overlap, positive
 
 __all__ = ["plan_cone", "cone_ring_coverage_m"]
 
@@ -131,7 +132,7 @@ def plan_cone(
     convergent = C.check_bool("convergent", convergent, where=where)
     clockwise = C.check_bool("clockwise", clockwise, where=where)
     d = C.resolve_distance(camera, distance_m, gsd_m, where=where)
-    ds = C.check_positive("baseline_m", baseline_m, where=where)
+    ds = positive("baseline_m", baseline_m, where=where)
     if tilt_shift_m is not None and tilt_overlap is not None:
         raise ParameterError(
             "tilt_shift_m/tilt_overlap", {"tilt_shift_m": tilt_shift_m, "tilt_overlap": tilt_overlap},
@@ -139,9 +140,9 @@ def plan_cone(
         )
     shift: float | None = None
     if tilt_shift_m is not None:
-        shift = C.check_positive("tilt_shift_m", tilt_shift_m, where=where)
+        shift = positive("tilt_shift_m", tilt_shift_m, where=where)
     elif tilt_overlap is not None:
-        shift = camera.footprint_m(d).height_m * (1.0 - C.check_fraction("tilt_overlap", tilt_overlap, where=where))
+        shift = camera.footprint_m(d).height_m * (1.0 - overlap("tilt_overlap", tilt_overlap, where=where))
         if shift <= 0:
             raise ParameterError("tilt_overlap", tilt_overlap, "a fraction < 1", where=where)
     if convergent and shift is None:

@@ -16,13 +16,14 @@ from __future__ import annotations
 import logging
 import math
 
-import numpy as np
+import numpy as np  # noqa: F401  (the examples below use it)
 import pandas as pd
 
 from ..camera import Camera
 from ..errors import ParameterError, PlanningError
 from ..surfaces import Cone, Cylinder
 from . import _common as C
+from .._checks import is_number, overlap, positive, require
 
 __all__ = ["plan_cylinder", "plan_frustum", "taper_comparison", "ring_count"]
 
@@ -49,8 +50,8 @@ def _line_spacing(camera: Camera, d: float, line_spacing_m: object, side_overlap
             where=where,
         )
     if line_spacing_m is not None:
-        return C.check_positive("line_spacing_m", line_spacing_m, where=where)
-    so = C.check_fraction("side_overlap", side_overlap, where=where)
+        return positive("line_spacing_m", line_spacing_m, where=where)
+    so = overlap("side_overlap", side_overlap, where=where)
     return camera.footprint_m(d).height_m * (1.0 - so)
 
 
@@ -58,8 +59,7 @@ def _z_range(z0: float, length: float, z_min_m: object, z_max_m: object, where: 
     lo = z0 if z_min_m is None else z_min_m
     hi = z0 + length if z_max_m is None else z_max_m
     for name, v in (("z_min_m", lo), ("z_max_m", hi)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
-            raise ParameterError(name, v, "a finite height in metres", where=where)
+        require(is_number(v), name, v, "a finite height in metres", where=where)
     if not float(hi) > float(lo):
         raise ParameterError("z_max_m", hi, f"a height above z_min_m={lo}", where=where)
     return float(lo), float(hi)
@@ -161,7 +161,7 @@ def plan_cylinder(
     convergent = C.check_bool("convergent", convergent, where=where)
     clockwise = C.check_bool("clockwise", clockwise, where=where)
     d = C.resolve_distance(camera, distance_m, gsd_m, where=where)
-    ds = C.check_positive("baseline_m", baseline_m, where=where)
+    ds = positive("baseline_m", baseline_m, where=where)
     dh = _line_spacing(camera, d, line_spacing_m, side_overlap, where)
     cz = float(cylinder.center[2])
     lo, hi = _z_range(cz, cylinder.height_m, z_min_m, z_max_m, where)
@@ -237,7 +237,7 @@ def plan_frustum(
     convergent = C.check_bool("convergent", convergent, where=where)
     clockwise = C.check_bool("clockwise", clockwise, where=where)
     d = C.resolve_distance(camera, distance_m, gsd_m, where=where)
-    ds = C.check_positive("baseline_m", baseline_m, where=where)
+    ds = positive("baseline_m", baseline_m, where=where)
     dg = _line_spacing(camera, d, line_spacing_m, side_overlap, where)
     cz = float(cone.base_center[2])
     top = cone.top_m if cone.top_m is not None else cone.height_m

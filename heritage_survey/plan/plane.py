@@ -31,6 +31,7 @@ from ..camera import Camera
 from ..errors import ParameterError
 from ..surfaces import Plane
 from . import _common as C
+from .._checks import overlap
 
 __all__ = ["plan_plane", "strip_count"]
 
@@ -109,8 +110,8 @@ def plan_plane(
         raise ParameterError("plane", plane, "a Plane", where=where)
     convergent = C.check_bool("convergent", convergent, where=where)
     d = C.resolve_distance(camera, distance_m, gsd_m, where=where)
-    fo = C.check_fraction("forward_overlap", forward_overlap, where=where)
-    so = C.check_fraction("side_overlap", side_overlap, where=where)
+    fo = overlap("forward_overlap", forward_overlap, where=where)
+    so = overlap("side_overlap", side_overlap, where=where)
     tilt_max = float(nadir_max_tilt_deg)
     if not (math.isfinite(tilt_max) and 0.0 <= tilt_max < 90.0):
         raise ParameterError("nadir_max_tilt_deg", nadir_max_tilt_deg, "an angle in [0, 90) degrees", where=where)

@@ -40,6 +40,7 @@ import pandas as pd
 from ..errors import ParameterError, PlanningError, TableError
 from ..safety import Obstacles, takeoff_floor_m
 from . import clock
+from .._checks import fraction, non_negative, number, positive
 from ..tables import STATIONS, validate
 
 __all__ = ["RouteParams", "Route", "route_plan", "LEG_KINDS", "RING_KINDS"]
@@ -54,22 +55,6 @@ LEG_KINDS = ("survey", "line", "transit", "takeoff", "return")
 RING_KINDS = ("cylinder", "cone")
 _TAKEOFF = "takeoff"
 _EPS_M = 1e-9
-
-
-def _number(name: str, v: Any, *, positive: bool | None = True, allow_none: bool = False,
-            hi: float | None = None) -> Any:
-    """Validate a number: positive=True: > 0; False: >= 0; None: any finite value."""
-    if v is None and allow_none:
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-        raise ParameterError(name, v, "a finite number" + (" or None" if allow_none else ""), where="RouteParams")
-    f = float(v)
-    if positive is None:
-        return f
-    if (positive and f <= 0) or (not positive and f < 0) or (hi is not None and f > hi):
-        rng = ("> 0" if positive else ">= 0") + (f" and <= {hi}" if hi is not None else "")
-        raise ParameterError(name, v, f"a number {rng}", where="RouteParams")
-    return f
 
 
 @dataclass(frozen=True)
@@ -135,14 +120,14 @@ class RouteParams:
             raise ParameterError("takeoff_xyz_m", self.takeoff_xyz_m, "a finite (x, y, z) point in the local frame",
                                  where="RouteParams")
         object.__setattr__(self, "takeoff_xyz_m", tuple(float(v) for v in t))
+        w = "RouteParams"
         for name in ("cruise_speed_mps", "survey_speed_mps", "climb_speed_mps", "descent_speed_mps", "battery_min"):
-            object.__setattr__(self, name, _number(name, getattr(self, name)))
+            object.__setattr__(self, name, positive(name, getattr(self, name), where=w))
         for name in ("photo_s", "gimbal_s", "hover_s", "reserve_min"):
-            object.__setattr__(self, name, _number(name, getattr(self, name), positive=False))
-        object.__setattr__(self, "reserve_fraction", _number("reserve_fraction", self.reserve_fraction,
-                                                             positive=False, hi=1.0))
-        object.__setattr__(self, "safe_height_m", _number("safe_height_m", self.safe_height_m, positive=None,
-                                                          allow_none=True))
+            object.__setattr__(self, name, non_negative(name, getattr(self, name), where=w))
+        object.__setattr__(self, "reserve_fraction", fraction("reserve_fraction", self.reserve_fraction, where=w))
+        object.__setattr__(self, "safe_height_m", number("safe_height_m", self.safe_height_m, allow_none=True,
+                                                         where=w))
         if self.budget_s <= 0:
             raise ParameterError("reserve_min", self.reserve_min,
                                  f"a reserve shorter than battery_min={self.battery_min} min", where="RouteParams")
@@ -533,19 +518,13 @@ def route_plan(
         raise ParameterError("params", type(params).__name__, "a RouteParams")
     if obstacles is not None and not isinstance(obstacles, Obstacles):
         raise ParameterError("obstacles", type(obstacles).__name__, "an Obstacles (Obstacles.from_points) or None")
-    if clearance_m is None:
-        clearance_m = 5.0
-    elif isinstance(clearance_m, bool) or not isinstance(clearance_m, (int, float)) or not clearance_m >= 0 \
-            or not math.isfinite(clearance_m):
-        raise ParameterError("clearance_m", clearance_m, "a finite number >= 0 or None (5 m)")
+    clearance_m = 5.0 if clearance_m is None else non_negative("clearance_m", clearance_m, where="route_plan")
     t = stations[stations["shot"] != "transit"].drop(columns=[c for c in ("sortie", "order") if c in stations.columns])
     t = t.reset_index(drop=True)
     if t.empty:
         raise PlanningError("route_plan: the stations table has no photo stations to route")
 
-    if min_height_m is not None and (isinstance(min_height_m, bool) or not isinstance(min_height_m, (int, float))
-                                     or not math.isfinite(min_height_m)):
-        raise ParameterError("min_height_m", min_height_m, "a finite local z or None")
+    number("min_height_m", min_height_m, allow_none=True, where="route_plan")
     r = _Router(params, obstacles, float(clearance_m), None if min_height_m is None else float(min_height_m))
     wps, lines, kinds = _waypoints(t)
     order = _order(wps, lines, kinds, r.T)

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import ConvexHull, QhullError
 
+from .._checks import as_points, integer, number
 from ..errors import FitError, GeometryError, ParameterError
 from .shapes import (CANDIDATE_COLUMNS, KINDS, MIN_POINTS, N_PARAMS, Cone, Cylinder, FitStats, Parsimony, Plane,
                        Surface, SurfaceFit, _choose, _perpendicular, candidate_row)
@@ -431,22 +432,6 @@ def _finish_plane(n: np.ndarray, d: float, p: np.ndarray, c0: np.ndarray, up: np
 # ------------------------------------------------------------------ validation
 
 
-def _as_points(xyz: object) -> np.ndarray:
-    if hasattr(xyz, "xyz") and not isinstance(xyz, np.ndarray):  # a PointCloud
-        xyz = xyz.xyz
-    a = np.asarray(xyz, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ParameterError("xyz", f"array of shape {np.shape(xyz)}", "an (N, 3) array of points")
-    for i, chunk in _chunks(a):
-        bad = ~np.isfinite(chunk).all(axis=1)
-        if bad.any():
-            rows = i + np.flatnonzero(bad)
-            total = sum(int((~np.isfinite(c).all(axis=1)).sum()) for _, c in _chunks(a))
-            raise GeometryError(f"xyz holds {total} points with NaN or inf coordinates (first at rows "
-                                f"{', '.join(map(str, rows[:5]))}); all coordinates must be finite")
-    return a
-
-
 def _as_kinds(kinds: object) -> tuple[str, ...]:
     valid = "one or more of " + ", ".join(map(repr, KINDS))
     if isinstance(kinds, str):
@@ -574,15 +559,11 @@ def fit_surface(
     >>> fit.candidates[["kind", "chosen"]].to_dict("list")
     {'kind': ['plane', 'cylinder', 'cone'], 'chosen': [False, True, False]}
     """
-    pts = _as_points(xyz)
+    pts = as_points(xyz, cloud_ok=True)
     ks = _as_kinds(kinds)
-    if not isinstance(max_points, (int, np.integer)) or isinstance(max_points, bool) or max_points < 6:
-        raise ParameterError("max_points", max_points, "an integer >= 6")
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
-        raise ParameterError("seed", seed, "an integer")
-    q = envelope_quantile
-    if isinstance(q, bool) or not isinstance(q, (int, float, np.floating)) or not (0.0 < q <= 1.0):
-        raise ParameterError("envelope_quantile", q, "a number in (0, 1], e.g. 0.99")
+    integer("max_points", max_points, low=6)
+    integer("seed", seed)
+    q = number("envelope_quantile", envelope_quantile, low=0.0, low_open=True, high=1.0)
     pars = Parsimony() if parsimony is None else parsimony
     if not isinstance(pars, Parsimony):
         raise ParameterError("parsimony", parsimony, "a Parsimony or None")

@@ -18,11 +18,12 @@ lives beside it in :mod:`heritage_survey.surfaces.fit`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Union
+from typing import Mapping, Union
 
 import numpy as np
 import pandas as pd
 
+from .._checks import as_points, non_negative, positive
 from ..errors import GeometryError, ParameterError
 
 __all__ = ["Plane", "Cylinder", "Cone", "KINDS", "MIN_POINTS", "Parsimony", "SurfaceFit"]
@@ -38,26 +39,6 @@ def _vec(name: str, v: object, *, unit: bool = False) -> np.ndarray:
             raise GeometryError(f"{name} must not be the zero vector")
         a = a / n
     a.flags.writeable = False
-    return a
-
-
-def _positive(name: str, v: float, *, allow_zero: bool = False) -> float:
-    v = float(v)
-    ok = np.isfinite(v) and (v >= 0 if allow_zero else v > 0)
-    if not ok:
-        raise ParameterError(name, v, "a finite number " + (">= 0" if allow_zero else "> 0"))
-    return v
-
-
-def _points(xyz: object, name: str = "xyz") -> np.ndarray:
-    """(N, 3) float64 view (or copy) of ``xyz``; a single (3,) point becomes (1, 3)."""
-    a = np.asarray(xyz, dtype=np.float64)
-    if a.ndim == 1 and a.shape == (3,):
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ParameterError(name, f"array of shape {np.shape(xyz)}", "an (N, 3) array of points")
-    if not np.isfinite(a).all():
-        raise GeometryError(f"{name} holds non-finite coordinates (NaN or inf); all must be finite")
     return a
 
 
@@ -108,9 +89,9 @@ class Plane:
         u.flags.writeable = False
         object.__setattr__(self, "normal", n)
         object.__setattr__(self, "u_axis", u)
-        object.__setattr__(self, "width_m", _positive("width_m", self.width_m))
-        object.__setattr__(self, "height_m", _positive("height_m", self.height_m))
-        object.__setattr__(self, "envelope_m", _positive("envelope_m", self.envelope_m, allow_zero=True))
+        object.__setattr__(self, "width_m", positive("width_m", self.width_m))
+        object.__setattr__(self, "height_m", positive("height_m", self.height_m))
+        object.__setattr__(self, "envelope_m", non_negative("envelope_m", self.envelope_m))
 
     @property
     def kind(self) -> str:
@@ -135,20 +116,20 @@ class Plane:
         >>> p.distance([[2.0, -3.0, 1.0], [0.0, 0.5, 0.0]]).tolist()
         [3.0, -0.5]
         """
-        return (_points(xyz) - self.origin) @ self.normal
+        return (as_points(xyz) - self.origin) @ self.normal
 
     def project(self, xyz: object) -> np.ndarray:
         """Foot of the perpendicular from each point onto the plane, (N, 3)."""
-        p = _points(xyz)
+        p = as_points(xyz)
         return p - ((p - self.origin) @ self.normal)[:, None] * self.normal
 
     def normal_at(self, xyz: object) -> np.ndarray:
         """The plane's outward unit normal, once per point, (N, 3)."""
-        return np.tile(self.normal, (len(_points(xyz)), 1))
+        return np.tile(self.normal, (len(as_points(xyz)), 1))
 
     def plane_coords(self, xyz: object) -> np.ndarray:
         """In-plane coordinates (u along ``u_axis``, v along ``v_axis``) from ``origin``, (N, 2)."""
-        w = _points(xyz) - self.origin
+        w = as_points(xyz) - self.origin
         return np.column_stack([w @ self.u_axis, w @ self.v_axis])
 
 
@@ -166,9 +147,9 @@ class Cylinder:
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vec("center", self.center))
         object.__setattr__(self, "axis", _vec("axis", self.axis, unit=True))
-        object.__setattr__(self, "radius_m", _positive("radius_m", self.radius_m))
-        object.__setattr__(self, "height_m", _positive("height_m", self.height_m))
-        object.__setattr__(self, "envelope_m", _positive("envelope_m", self.envelope_m, allow_zero=True))
+        object.__setattr__(self, "radius_m", positive("radius_m", self.radius_m))
+        object.__setattr__(self, "height_m", positive("height_m", self.height_m))
+        object.__setattr__(self, "envelope_m", non_negative("envelope_m", self.envelope_m))
 
     @property
     def kind(self) -> str:
@@ -181,7 +162,7 @@ class Cylinder:
 
     def axial_m(self, xyz: object) -> np.ndarray:
         """Height of each point along the axis above the bottom disc, (N,)."""
-        return (_points(xyz) - self.center) @ self.axis
+        return (as_points(xyz) - self.center) @ self.axis
 
     def distance(self, xyz: object) -> np.ndarray:
         """Signed distance from the (infinite) cylinder: radial distance from the axis minus r.
@@ -192,17 +173,17 @@ class Cylinder:
         >>> c.distance([[7.0, 0.0, 3.0], [0.0, 4.0, -2.0]]).tolist()
         [2.0, -1.0]
         """
-        _, rho, _ = _radial(_points(xyz) - self.center, self.axis)
+        _, rho, _ = _radial(as_points(xyz) - self.center, self.axis)
         return rho - self.radius_m
 
     def project(self, xyz: object) -> np.ndarray:
         """Nearest point on the (infinite) cylinder, (N, 3); points on the axis go to a fixed side."""
-        s, _, e_r = _radial(_points(xyz) - self.center, self.axis)
+        s, _, e_r = _radial(as_points(xyz) - self.center, self.axis)
         return self.center + s[:, None] * self.axis + self.radius_m * e_r
 
     def normal_at(self, xyz: object) -> np.ndarray:
         """Outward unit normal (radial, perpendicular to the axis) at the nearest surface point."""
-        return _radial(_points(xyz) - self.center, self.axis)[2]
+        return _radial(as_points(xyz) - self.center, self.axis)[2]
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,11 +205,11 @@ class Cone:
     def __post_init__(self) -> None:
         object.__setattr__(self, "base_center", _vec("base_center", self.base_center))
         object.__setattr__(self, "axis", _vec("axis", self.axis, unit=True))
-        object.__setattr__(self, "base_radius_m", _positive("base_radius_m", self.base_radius_m))
-        object.__setattr__(self, "height_m", _positive("height_m", self.height_m))
-        object.__setattr__(self, "envelope_m", _positive("envelope_m", self.envelope_m, allow_zero=True))
+        object.__setattr__(self, "base_radius_m", positive("base_radius_m", self.base_radius_m))
+        object.__setattr__(self, "height_m", positive("height_m", self.height_m))
+        object.__setattr__(self, "envelope_m", non_negative("envelope_m", self.envelope_m))
         if self.top_m is not None:
-            t = _positive("top_m", self.top_m)
+            t = positive("top_m", self.top_m)
             if t > self.height_m + 1e-9:
                 raise ParameterError("top_m", t, f"a height in (0, height_m={self.height_m}]")
             object.__setattr__(self, "top_m", t)
@@ -264,10 +245,10 @@ class Cone:
 
     def axial_m(self, xyz: object) -> np.ndarray:
         """Height of each point along the axis above the base plane, (N,)."""
-        return (_points(xyz) - self.base_center) @ self.axis
+        return (as_points(xyz) - self.base_center) @ self.axis
 
     def _half_plane(self, xyz: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-        w = _points(xyz) - self.apex
+        w = as_points(xyz) - self.apex
         s, rho, e_r = _radial(w, self.axis)
         length = float(np.hypot(self.height_m, self.base_radius_m))
         return -s, rho, e_r, w, length  # -s: depth below the apex, toward the base
@@ -297,7 +278,7 @@ class Cone:
 
     def project(self, xyz: object) -> np.ndarray:
         """Nearest point on the infinite cone (the apex for points beyond it), (N, 3)."""
-        p = _points(xyz)
+        p = as_points(xyz)
         depth, rho, e_r, _, length = self._half_plane(p)
         line = (self.height_m * rho - self.base_radius_m * depth) / length
         along = (self.height_m * depth + self.base_radius_m * rho) / length

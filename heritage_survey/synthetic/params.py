@@ -15,19 +15,8 @@ from typing import Union
 import numpy as np
 
 from ..cloud import as_crs
-from ..errors import CRSError, ParameterError
-
-
-def _check(ok: bool, name: str, value: object, valid: str, where: str) -> None:
-    if not ok:
-        raise ParameterError(name, value, valid, where=where)
-
-
-def _finite(v: object) -> bool:
-    try:
-        return math.isfinite(float(v))  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        return False
+from .._checks import is_number, require
+from ..errors import CRSError
 
 
 # ----------------------------------------------------------------------------- terrain and site
@@ -57,8 +46,8 @@ class Terrain:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            ok = _finite(v) and (f.name == "rise_azimuth_deg" or float(v) >= 0)
-            _check(ok, f.name, v, "a finite number" + ("" if f.name == "rise_azimuth_deg" else " >= 0"), "Terrain")
+            ok = is_number(v) and (f.name == "rise_azimuth_deg" or float(v) >= 0)
+            require(ok, f.name, v, "a finite number" + ("" if f.name == "rise_azimuth_deg" else " >= 0"), "Terrain")
             object.__setattr__(self, f.name, float(v))
 
     def height_m(self, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
@@ -91,9 +80,9 @@ class SiteParams:
     crs: str = "EPSG:4547"
 
     def _check_site(self, where: str) -> None:
-        _check(_finite(self.lon) and -180 <= self.lon <= 180, "lon", self.lon, "a longitude in [-180, 180]", where)
-        _check(_finite(self.lat) and -90 <= self.lat <= 90, "lat", self.lat, "a latitude in [-90, 90]", where)
-        _check(_finite(self.ground_h_ellps_m), "ground_h_ellps_m", self.ground_h_ellps_m, "a finite height", where)
+        require(is_number(self.lon) and -180 <= self.lon <= 180, "lon", self.lon, "a longitude in [-180, 180]", where)
+        require(is_number(self.lat) and -90 <= self.lat <= 90, "lat", self.lat, "a latitude in [-90, 90]", where)
+        require(is_number(self.ground_h_ellps_m), "ground_h_ellps_m", self.ground_h_ellps_m, "a finite height", where=where)
         crs = as_crs(self.crs, parameter="crs")
         units = {a.unit_name for a in crs.axis_info[:2]}
         if not crs.is_projected or not units <= {"metre", "meter"}:
@@ -174,37 +163,37 @@ class TowerParams(SiteParams):
                 t = tuple(float(x) for x in v)
             except (TypeError, ValueError):
                 t = ()
-            _check(len(t) > 0 and all(math.isfinite(x) and x > 0 for x in t), name, v, "a non-empty sequence of numbers > 0", w)
+            require(len(t) > 0 and all(math.isfinite(x) and x > 0 for x in t), name, v, "a non-empty sequence of numbers > 0", where=w)
             object.__setattr__(self, name, t)
         n = len(self.storey_heights_m)
-        _check(len(self.eave_projection_m) == n, "eave_projection_m", self.eave_projection_m, f"{n} values, one per storey", w)
+        require(len(self.eave_projection_m) == n, "eave_projection_m", self.eave_projection_m, f"{n} values, one per storey", where=w)
         positive = ("plan_aspect", "ground_width_m", "top_width_m", "eave_thickness_m", "eave_upturn_length_m",
                     "roof_rise_m", "finial_height_m", "finial_radius_m", "column_width_m", "gallery_depth_m")
         for name in positive:
-            _check(_finite(getattr(self, name)) and getattr(self, name) > 0, name, getattr(self, name), "a number > 0", w)
-        _check(_finite(self.plan_azimuth_deg), "plan_azimuth_deg", self.plan_azimuth_deg, "a finite angle", w)
-        _check(_finite(self.eave_upturn_m) and self.eave_upturn_m >= 0, "eave_upturn_m", self.eave_upturn_m, "a number >= 0", w)
-        _check(_finite(self.bay_depth_ratio) and 0 < self.bay_depth_ratio < 1 - math.sqrt(0.5) - 1e-3,
+            require(is_number(getattr(self, name)) and getattr(self, name) > 0, name, getattr(self, name), "a number > 0", w)
+        require(is_number(self.plan_azimuth_deg), "plan_azimuth_deg", self.plan_azimuth_deg, "a finite angle", where=w)
+        require(is_number(self.eave_upturn_m) and self.eave_upturn_m >= 0, "eave_upturn_m", self.eave_upturn_m, "a number >= 0", where=w)
+        require(is_number(self.bay_depth_ratio) and 0 < self.bay_depth_ratio < 1 - math.sqrt(0.5) - 1e-3,
                "bay_depth_ratio", self.bay_depth_ratio, "a number in (0, 0.29)", w)
-        _check(0.5 <= self.plan_aspect <= 2.0, "plan_aspect", self.plan_aspect, "a number in [0.5, 2]", w)
-        _check(self.top_width_m <= self.ground_width_m, "top_width_m", self.top_width_m, f"<= ground_width_m ({self.ground_width_m})", w)
+        require(0.5 <= self.plan_aspect <= 2.0, "plan_aspect", self.plan_aspect, "a number in [0.5, 2]", w)
+        require(self.top_width_m <= self.ground_width_m, "top_width_m", self.top_width_m, f"<= ground_width_m ({self.ground_width_m})", where=w)
         for name in ("eave_slope_deg", "roof_pitch_deg"):
-            _check(_finite(getattr(self, name)) and 0 < getattr(self, name) < 80, name, getattr(self, name), "an angle in (0, 80)", w)
-        _check(isinstance(self.n_columns, (int, np.integer)) and self.n_columns >= 0, "n_columns", self.n_columns, "an integer >= 0", w)
-        _check(self.gallery_depth_m + self.column_width_m / 2 < self.eave_projection_m[0] and self.gallery_depth_m > self.column_width_m / 2,
+            require(is_number(getattr(self, name)) and 0 < getattr(self, name) < 80, name, getattr(self, name), "an angle in (0, 80)", w)
+        require(isinstance(self.n_columns, (int, np.integer)) and self.n_columns >= 0, "n_columns", self.n_columns, "an integer >= 0", w)
+        require(self.gallery_depth_m + self.column_width_m / 2 < self.eave_projection_m[0] and self.gallery_depth_m > self.column_width_m / 2,
                "gallery_depth_m", self.gallery_depth_m,
                f"between column_width_m / 2 and eave_projection_m[0] - column_width_m / 2 ({self.eave_projection_m[0] - self.column_width_m / 2:g})", w)
         floors = self.storey_floor_z_m
         for i in range(n - 1):
             top = floors[i + 1] - self.eave_drop_m(i) - self.eave_thickness_m
-            _check(top - floors[i] >= 1.0, "storey_heights_m", self.storey_heights_m,
+            require(top - floors[i] >= 1.0, "storey_heights_m", self.storey_heights_m,
                    f"storey {i} tall enough for its eave (its wall ends {top - floors[i]:.2f} m above its floor; make it >= 1 m "
                    "with a taller storey, a flatter eave_slope_deg or a shorter eave_projection_m)", w)
         apex = self.roof_apex_rise_m
-        _check(self.roof_rise_m < 0.95 * apex, "roof_rise_m", self.roof_rise_m,
+        require(self.roof_rise_m < 0.95 * apex, "roof_rise_m", self.roof_rise_m,
                f"< {0.95 * apex:.2f} (the roof's slope reaches its apex {apex:.2f} m above its edge)", w)
         cap = self.eave_radii_m[-1] * (1 - self.roof_rise_m / apex) * (1 - self.bay_depth_ratio)
-        _check(self.finial_radius_m < cap, "finial_radius_m", self.finial_radius_m, f"< {cap:.2f} (the roof's flat top)", w)
+        require(self.finial_radius_m < cap, "finial_radius_m", self.finial_radius_m, f"< {cap:.2f} (the roof's flat top)", where=w)
 
     @property
     def n_storeys(self) -> int:
@@ -257,10 +246,10 @@ class TwoStoreyParams(SiteParams):
     def __post_init__(self) -> None:
         self._check_site("TwoStoreyParams")
         for name in ("lower_radius_m", "lower_height_m", "upper_radius_m", "upper_height_m"):
-            _check(_finite(getattr(self, name)) and getattr(self, name) > 0, name, getattr(self, name), "a number > 0", "TwoStoreyParams")
-        _check(self.upper_radius_m < self.lower_radius_m, "upper_radius_m", self.upper_radius_m,
+            require(is_number(getattr(self, name)) and getattr(self, name) > 0, name, getattr(self, name), "a number > 0", "TwoStoreyParams")
+        require(self.upper_radius_m < self.lower_radius_m, "upper_radius_m", self.upper_radius_m,
                f"< lower_radius_m ({self.lower_radius_m})", "TwoStoreyParams")
-        _check(isinstance(self.segments, (int, np.integer)) and self.segments >= 8, "segments", self.segments, "an integer >= 8", "TwoStoreyParams")
+        require(isinstance(self.segments, (int, np.integer)) and self.segments >= 8, "segments", self.segments, "an integer >= 8", "TwoStoreyParams")
 
 
 @dataclass(frozen=True)
@@ -280,9 +269,9 @@ class HallTowerParams(SiteParams):
         w = "HallTowerParams"
         self._check_site(w)
         for name in ("hall_length_m", "hall_width_m", "hall_height_m", "tower_radius_m", "tower_height_m"):
-            _check(_finite(getattr(self, name)) and getattr(self, name) > 0, name, getattr(self, name), "a number > 0", w)
-        _check(_finite(self.tower_gap_m) and self.tower_gap_m >= 0, "tower_gap_m", self.tower_gap_m, "a number >= 0", w)
-        _check(isinstance(self.segments, (int, np.integer)) and self.segments >= 8, "segments", self.segments, "an integer >= 8", w)
+            require(is_number(getattr(self, name)) and getattr(self, name) > 0, name, getattr(self, name), "a number > 0", w)
+        require(is_number(self.tower_gap_m) and self.tower_gap_m >= 0, "tower_gap_m", self.tower_gap_m, "a number >= 0", where=w)
+        require(isinstance(self.segments, (int, np.integer)) and self.segments >= 8, "segments", self.segments, "an integer >= 8", w)
 
 
 Params = Union[TowerParams, TwoStoreyParams, HallTowerParams]

@@ -26,7 +26,8 @@ from scipy.spatial import ConvexHull
 
 from ..cloud import Anchor, PointCloud
 from ..errors import GeometryError, ParameterError
-from .params import Params, Terrain, TowerParams, _check, _finite
+from .._checks import is_number, require
+from .params import Params, Terrain, TowerParams
 
 log = logging.getLogger(__name__)
 
@@ -225,15 +226,15 @@ class Twin:
         >>> len(s.cloud), int(s.mask("outlier").sum()), s.cloud.anchor.lat
         (1000, 50, 30.5446)
         """
-        _check(isinstance(n_points, (int, np.integer)) and n_points >= 1, "n_points", n_points, "an integer >= 1", "sample")
-        _check(_finite(noise_m) and noise_m >= 0, "noise_m", noise_m, "a number >= 0", "sample")
-        _check(_finite(outlier_fraction) and 0 <= outlier_fraction < 1, "outlier_fraction", outlier_fraction, "a number in [0, 1)", "sample")
-        _check(frame in ("crs", "local"), "frame", frame, "'crs' or 'local'", "sample")
+        require(isinstance(n_points, (int, np.integer)) and n_points >= 1, "n_points", n_points, "an integer >= 1", "sample")
+        require(is_number(noise_m) and noise_m >= 0, "noise_m", noise_m, "a number >= 0", "sample")
+        require(is_number(outlier_fraction) and 0 <= outlier_fraction < 1, "outlier_fraction", outlier_fraction, "a number in [0, 1)", "sample")
+        require(frame in ("crs", "local"), "frame", frame, "'crs' or 'local'", "sample")
         if ground:
             reach = max(float(np.abs(q).max()) for q in self.footprint)
-            _check(_finite(ground_radius_m) and ground_radius_m > reach, "ground_radius_m", ground_radius_m,
+            require(is_number(ground_radius_m) and ground_radius_m > reach, "ground_radius_m", ground_radius_m,
                    f"a radius > {reach:.1f} m (beyond the footprint)", "sample")
-            _check(_finite(ground_density_ratio) and ground_density_ratio > 0, "ground_density_ratio", ground_density_ratio, "a number > 0", "sample")
+            require(is_number(ground_density_ratio) and ground_density_ratio > 0, "ground_density_ratio", ground_density_ratio, "a number > 0", "sample")
         rng = np.random.default_rng(seed)
         n_out = int(round(n_points * outlier_fraction))
         n_surf = n_points - n_out
@@ -288,7 +289,7 @@ class Twin:
         building (nor of the terrain within ``terrain_radius_m``) lies in between."""
         pts = np.asarray(xyz_local, dtype=np.float64).reshape(-1, 3)
         vp = np.asarray(viewpoints_m, dtype=np.float64)
-        _check(vp.ndim == 2 and vp.shape[1] == 3 and len(vp) > 0 and bool(np.isfinite(vp).all()),
+        require(vp.ndim == 2 and vp.shape[1] == 3 and len(vp) > 0 and bool(np.isfinite(vp).all()),
                "viewpoints_m", f"array of shape {vp.shape}", "a finite (K, 3) array, K >= 1", "visible_mask")
         scene = o3d.t.geometry.RaycastingScene()
         scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(self.mesh))
@@ -338,7 +339,7 @@ class Twin:
 
     def terrain_mesh(self, radius_m: float = 60.0, spacing_m: float = 2.0) -> o3d.geometry.TriangleMesh:
         """The terrain as a grid mesh (local frame) within ``radius_m``, e.g. for ray casting."""
-        _check(_finite(spacing_m) and 0 < spacing_m < radius_m, "spacing_m", spacing_m, f"a number in (0, {radius_m})", "terrain_mesh")
+        require(is_number(spacing_m) and 0 < spacing_m < radius_m, "spacing_m", spacing_m, f"a number in (0, {radius_m})", "terrain_mesh")
         g = np.arange(-radius_m, radius_m + spacing_m / 2, spacing_m)
         xx, yy = np.meshgrid(g, g, indexing="ij")
         v = np.column_stack([xx.ravel(), yy.ravel(), self.terrain.height_m(xx.ravel(), yy.ravel())])
