@@ -17,7 +17,7 @@ import logging
 
 from .aircraft import AIRCRAFT, Aircraft
 from .camera import CAMERAS, Camera
-from .cloud import Anchor, PointCloud
+from .cloud import Anchor, GroundParams, PointCloud
 from .errors import HeritageSurveyError
 from .frame import LocalFrame, principal_frame
 from .georef import Takeoff, georeference
@@ -46,6 +46,7 @@ __all__ = [
     "Cone",
     "Cylinder",
     "GnssError",
+    "GroundParams",
     "HeritageSurveyError",
     "JoinParams",
     "LocalFrame",

@@ -115,27 +115,26 @@ def cmd_export(a: argparse.Namespace) -> int:
 
 def cmd_ingest(a: argparse.Namespace) -> int:
     from .io.exif import read_images
+    from .io.images_csv import write_images_csv
 
     t = read_images(a.folder, progress=None if not a.quiet else False)
     out = Path(a.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    t.to_csv(tmp, index=False)
-    tmp.replace(out)
+    write_images_csv(t, out)
     bad = int((t["error"] != "").sum())
     print(f"{len(t)} images read, {bad} with errors -> {out}")
     return 0
 
 
 def cmd_pairs(a: argparse.Namespace) -> int:
-    from .io.colmap import write_pairs
     from .flown.join import join_flown
+    from .io.colmap import write_pairs
+    from .io.images_csv import read_images_csv
     from .flown.pairs import pairs_from_plan, pairs_summary
     from .survey import Survey
 
     s = Survey.load(a.plan_dir)
-    images = pd.read_csv(a.images, parse_dates=["time"], keep_default_na=False, na_values=[""])
-    images["error"] = images["error"].fillna("").astype(str)
+    images = read_images_csv(a.images)
     joined = join_flown(s.stations, images, s.frame)
     pairs = pairs_from_plan(joined.images, s.stations)
     write_pairs(pairs, a.output)

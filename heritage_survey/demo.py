@@ -17,6 +17,7 @@ import pandas as pd
 from .cloud import PointCloud
 from .georef import Takeoff
 from .io.clouds import write_point_cloud
+from .io.tables import write_csv_tables
 from .safety import SafetySettings
 from .study import STUDY_INPUTS, StudyInputs, reproduce_case_study
 from .plan import taper_comparison
@@ -114,11 +115,10 @@ def run_demo(out_dir: str | Path = "demo_output", *, n_points: int = 200_000, se
     res.files.append(write_point_cloud(out / "twin_cloud.ply", cloud))
     res.files.append(write_point_cloud(out / "twin_parts.ply", _labelled_building(survey),
                                        labels=plan.segmentation.labels))
-    for fname, key in (("case_study.csv", "case study reproduced by computation"),
-                       ("twin_facts.csv", "twin: published facts and the model's own measures"),
-                       ("stations_per_part.csv", "stations per part")):
-        res.tables[key].to_csv(out / fname, index=False)
-        res.files.append(out / fname)
+    res.files += write_csv_tables({out / fname: res.tables[key] for fname, key in (
+        ("case_study.csv", "case study reproduced by computation"),
+        ("twin_facts.csv", "twin: published facts and the model's own measures"),
+        ("stations_per_part.csv", "stations per part"))})
     res.files += _export_all(survey, out / "missions")
     res.files += _fly_join_pair(survey, out / "flight", res, seed=seed)
     return res
@@ -148,12 +148,9 @@ def _fly_join_pair(survey: Survey, out: Path, res: DemoResult, *, seed: int) -> 
     res.tables["join of the simulated RTK flight"] = joined.summary
     res.tables["pairs from the flight path"] = pairs_summary(pairs, joined.images)
     res.tables["pairs against the baselines"] = baselines
-    files = []
-    for name, table in (("images_joined.csv", joined.images), ("join_summary.csv", joined.summary),
-                        ("missing_shots.csv", joined.missing), ("pairs.csv", pairs),
-                        ("pairs_baselines.csv", baselines)):
-        table.to_csv(out / name, index=False)
-        files.append(out / name)
+    files = write_csv_tables({out / name: table for name, table in (
+        ("images_joined.csv", joined.images), ("join_summary.csv", joined.summary),
+        ("missing_shots.csv", joined.missing), ("pairs.csv", pairs), ("pairs_baselines.csv", baselines))})
     files.append(write_pairs(pairs, out / "pairs.txt"))
     return files
 

@@ -9,7 +9,6 @@ line's ``export`` reads.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 from dataclasses import asdict, dataclass, field, replace
@@ -22,14 +21,14 @@ import pandas as pd
 from . import cloud as _cloud
 from .camera import CAMERAS, Camera
 from .cloud import GroundParams, PointCloud
-from .errors import FileReadError, ParameterError, PlanningError
+from .errors import ParameterError, PlanningError
 from .frame import LocalFrame, principal_frame
+from .io.plan_folder import TABLE_FILES, read_plan_folder, write_plan_folder
 from .plan.parts import plan_part, plannable_surface
 from .plan.route import Route, RouteParams, route_plan
 from .safety import Obstacles, SafetySettings, check_plan
 from .segment import SegmentParams, Segmentation, segment_points
 from .surfaces import Cone, Cylinder, Plane, fit_surface
-from .tables import STATIONS, validate
 
 __all__ = ["EXPORT_FORMATS", "CleanParams", "SurveyParams", "SurveyPlan", "Survey", "plan_survey", "fits_table"]
 
@@ -305,19 +304,6 @@ def plan_survey(cloud: PointCloud, params: SurveyParams | None = None, *, frame:
 
 # ----------------------------------------------------------------------------- the object
 
-_PLAN_FILES = ("stations.parquet", "frame.json", "obstacles.npy", "plan.json")
-
-
-def _write_atomic(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 class Survey:
     """The tables of one site, built step by step or by :meth:`plan`.
 
@@ -388,46 +374,22 @@ class Survey:
         return SafetySettings(**self.settings.get("safety", {}))
 
     def save(self, plan_dir: str | os.PathLike) -> Path:
-        """Write the plan folder: stations (Parquet and CSV), parts, fits, surfaces,
-        sorties and violations (CSV), the frame (JSON), the obstacle points (NumPy) and
-        the settings (``plan.json``). Each file is written atomically."""
+        """Write the plan folder (:mod:`heritage_survey.io.plan_folder`): stations (Parquet
+        and CSV), parts, fits, surfaces, sorties and violations (CSV), the frame (JSON), the
+        obstacle points (NumPy) and the settings (``plan.json``), all files or none."""
         if self.stations is None or self.frame is None:
             raise PlanningError("nothing to save: plan the survey first (Survey.plan)")
-        d = Path(plan_dir)
-        d.mkdir(parents=True, exist_ok=True)
-        _write_atomic(d / "stations.parquet", lambda t: self.stations.to_parquet(t, index=False))
-        _write_atomic(d / "stations.csv", lambda t: self.stations.to_csv(t, index=False))
-        for nm in ("parts", "fits", "surfaces", "sorties", "violations"):
-            tab = getattr(self, nm)
-            if tab is not None:
-                _write_atomic(d / f"{nm}.csv", lambda t, tab=tab: tab.to_csv(t, index=False))
-        _write_atomic(d / "frame.json", lambda t: t.write_text(self.frame.to_json()))
-        if self.obstacle_points is not None:
-            pts = self.obstacle_points.astype(np.float32)  # cm-level is plenty for clearance checks
-            _write_atomic(d / "obstacles.npy", lambda t: np.save(open(t, "wb"), pts))
-        _write_atomic(d / "plan.json", lambda t: t.write_text(json.dumps(self.settings, indent=2, default=float)))
-        return d
+        return write_plan_folder(plan_dir, stations=self.stations, frame=self.frame, settings=self.settings,
+                                 obstacle_points=self.obstacle_points,
+                                 tables={nm: getattr(self, nm) for nm in TABLE_FILES})
 
     @classmethod
     def load(cls, plan_dir: str | os.PathLike) -> "Survey":
         """Read a plan folder written by :meth:`save` (or ``heritage-survey plan``)."""
-        d = Path(plan_dir)
-        for f in ("stations.parquet", "frame.json", "plan.json"):
-            if not (d / f).is_file():
-                raise FileReadError(d / f, f"missing: a plan folder holds {', '.join(_PLAN_FILES)}")
-        s = cls(name=d.name)
-        try:
-            s.settings = json.loads((d / "plan.json").read_text())
-            s.frame = LocalFrame.from_json((d / "frame.json").read_text())
-        except (ValueError, KeyError) as exc:
-            raise FileReadError(d, f"plan.json or frame.json is not valid ({exc})") from None
-        s.name = s.settings.get("name", d.name)
-        s.stations = validate(pd.read_parquet(d / "stations.parquet"), STATIONS, where=str(d / "stations.parquet"))
-        if (d / "obstacles.npy").is_file():
-            s.obstacle_points = np.load(d / "obstacles.npy", allow_pickle=False).astype(np.float64)
-        for nm in ("sorties", "violations"):
-            if (d / f"{nm}.csv").is_file():
-                setattr(s, nm, pd.read_csv(d / f"{nm}.csv"))
+        f = read_plan_folder(plan_dir)
+        s = cls(name=f.settings.get("name", Path(plan_dir).name))
+        s.settings, s.frame, s.stations, s.obstacle_points = f.settings, f.frame, f.stations, f.obstacle_points
+        s.sorties, s.violations = f.tables.get("sorties"), f.tables.get("violations")
         return s
 
     def export(self, fmt: str, out_dir: str | os.PathLike, *, aircraft: str | None = None, takeoff: Any = None,
