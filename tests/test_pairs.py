@@ -6,12 +6,14 @@ import math
 
 import numpy as np
 import pandas as pd
+import pycolmap
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hst
 
 from heritage_survey.camera import CAMERAS
 from heritage_survey.errors import ParameterError, TableError
+from heritage_survey.flown.join import join_flown
 from heritage_survey.flown.pairs import (
     PairParams,
     pairs_exhaustive,
@@ -20,8 +22,10 @@ from heritage_survey.flown.pairs import (
     pairs_spatial,
     pairs_summary,
 )
+from heritage_survey.frame import LocalFrame
 from heritage_survey.plan import plan_cone, plan_cylinder
 from heritage_survey.surfaces import Cone, Cylinder
+from heritage_survey.synthetic.simulate import simulate_flight
 
 CAM = CAMERAS["p4rtk"]
 
@@ -344,7 +348,6 @@ def test_baselines_are_well_formed(n, overlap, quad, seed):
 
 
 def _colmap_db(tmp_path, xyz):
-    pycolmap = pytest.importorskip("pycolmap")
     db = pycolmap.Database.open(str(tmp_path / "db.db"))
     cid = db.write_camera(pycolmap.Camera.create_from_model_name(1, "SIMPLE_PINHOLE", 1000.0, 100, 100))
     names = {}
@@ -354,14 +357,14 @@ def _colmap_db(tmp_path, xyz):
         sensor = pycolmap.sensor_t(type=pycolmap.SensorType.CAMERA, id=cid)
         db.write_pose_prior(pycolmap.PosePrior(position=p, corr_data_id=pycolmap.data_t(sensor_id=sensor, id=iid),
                                                coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN))
-    return pycolmap, db, names
+    return db, names
 
 
 def test_baselines_match_pycolmap_generators(tmp_path):
     """pycolmap's own spatial and sequential pair generators on the same images give the same pairs."""
     rng = np.random.default_rng(2)
     xyz = np.c_[rng.uniform(0, 500, (240, 2)), rng.uniform(0, 60, 240)]
-    pycolmap, db, names = _colmap_db(tmp_path, xyz)
+    db, names = _colmap_db(tmp_path, xyz)
     imgs = _table(xyz)
 
     def norm(pairs):
@@ -408,13 +411,9 @@ def test_summary_figures(plan):
 # ----------------------------------------------------------------------------- with the simulator and the join
 @pytest.mark.slow
 def test_simulated_flight_joined_and_paired(plan):
-    sim = pytest.importorskip("heritage_survey.synthetic.simulate")
-    join = pytest.importorskip("heritage_survey.flown.join")
-    from heritage_survey.frame import LocalFrame
-
     frame = LocalFrame.from_enu(114.3019, 30.5447, 60.0)
-    images = sim.simulate_flight(plan, frame, gnss="rtk", seed=3)
-    res = join.join_flown(plan, images, frame)
+    images = simulate_flight(plan, frame, gnss="rtk", seed=3)
+    res = join_flown(plan, images, frame)
     joined = res.images
     pairs = pairs_from_plan(joined, plan)
     assert set(pairs.image_a) | set(pairs.image_b) == set(joined.image_name)

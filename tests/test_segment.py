@@ -6,12 +6,14 @@ pyramids), with optional Gaussian noise and uniform outliers.
 
 from __future__ import annotations
 
+import laspy
 import numpy as np
 import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from heritage_survey import synthetic
 from heritage_survey.cloud import PointCloud
 from heritage_survey.errors import GeometryError, ParameterError
 from heritage_survey.segment import SegmentParams, Segmentation, segment_points, segment_structure
@@ -326,18 +328,13 @@ def test_principal_frame_of_the_tower_gives_body_and_roof():
 # ---------------------------------------------------------------------------- the twins
 
 
-@pytest.fixture(scope="module")
-def synthetic():
-    return pytest.importorskip("heritage_survey.synthetic")
-
-
 def _agreement(seg: Segmentation, sample, names: dict[str, str]) -> dict[str, float]:
     """Fraction of each true part's points labelled with the expected part name."""
     pid = dict(zip(seg.parts["name"], seg.parts["part_id"]))
     return {true: float((seg.labels[sample.mask(true)] == pid[ours]).mean()) for true, ours in names.items()}
 
 
-def test_twin_tower_body_and_roof(synthetic):
+def test_twin_tower_body_and_roof():
     twin = synthetic.yellow_crane_tower()
     s = twin.sample(100_000, seed=1, frame="local")  # with ground, 2 cm noise and 1 % outliers
     seg = segment_points(s.cloud.xyz)
@@ -349,7 +346,7 @@ def test_twin_tower_body_and_roof(synthetic):
     assert (seg.labels[s.mask("outlier")] == -1).mean() > 0.9
 
 
-def test_twin_tower_through_the_principal_frame(synthetic):
+def test_twin_tower_through_the_principal_frame():
     twin = synthetic.yellow_crane_tower()
     cloud = twin.sample(60_000, seed=2).cloud  # in the twin's projected CRS
     seg = segment_structure(cloud)
@@ -357,7 +354,7 @@ def test_twin_tower_through_the_principal_frame(synthetic):
     assert abs(_z_cuts(seg)[0] - twin.roof_base_z_m) <= 1.0
 
 
-def test_twin_two_storey_building(synthetic):
+def test_twin_two_storey_building():
     twin = synthetic.two_storey_building()
     s = twin.sample(80_000, seed=3, frame="local")
     seg = segment_points(s.cloud.xyz)
@@ -368,7 +365,7 @@ def test_twin_two_storey_building(synthetic):
 
 
 @pytest.mark.parametrize("gap_m", [0.0, 4.0])
-def test_twin_hall_with_tower(synthetic, gap_m):
+def test_twin_hall_with_tower(gap_m):
     twin = synthetic.hall_with_tower(synthetic.HallTowerParams(tower_gap_m=gap_m))
     s = twin.sample(80_000, seed=4, frame="local")
     seg = segment_points(s.cloud.xyz)
@@ -409,11 +406,11 @@ def test_bad_points_raise_with_names():
         segment_points(np.zeros((0, 3)))
     with pytest.raises(GeometryError, match="at least 30"):
         segment_points(np.random.default_rng(0).uniform(size=(10, 3)))
-    with pytest.raises(GeometryError, match=r"\(N, 3\)"):
+    with pytest.raises(ParameterError, match=r"'xyz_local'.*\(N, 3\)"):
         segment_points(np.zeros((100, 2)))
     bad = two_drums(n=1000)
     bad[17, 1] = np.nan
-    with pytest.raises(GeometryError, match="rows \\[17\\]"):
+    with pytest.raises(GeometryError, match=r"xyz_local holds 1 points? with NaN or inf .*first at rows 17\)"):
         segment_points(bad)
     with pytest.raises(GeometryError, match="zero extent"):
         segment_points(np.ones((100, 3)), isolation_m=None, ground_tolerance_m=None)
@@ -452,7 +449,6 @@ def test_unknown_override_and_too_fine_slices():
 def test_real_airborne_buildings_keep_roofs_and_drop_ground(shared_data):
     """PDAL's sample_c.las (airborne LiDAR, mostly class 6 'building', some class 2 ground):
     a cloud of roofs without walls must not be taken for terrain."""
-    laspy = pytest.importorskip("laspy")
     las = laspy.read(shared_data / "clouds" / "pdal_sample_c.las")
     xyz = np.column_stack([las.x, las.y, las.z]).astype(float)
     xyz -= [np.median(xyz[:, 0]), np.median(xyz[:, 1]), xyz[:, 2].min()]

@@ -44,14 +44,6 @@ _NAMED = TableSchema("images", (Column("image_name", "str", "file name, unique")
 _STR = pd.StringDtype("pyarrow", na_value=np.nan)
 
 
-def _int(name: str, v: object, low: int, where: str) -> int:
-    return integer(name, v, low=low, where=where)  # type: ignore[return-value]
-
-
-def _num(name: str, v: object, where: str, *, low: float, high: float = math.inf) -> float:
-    return number(name, v, low=low, high=None if math.isinf(high) else high, where=where)  # type: ignore[return-value]
-
-
 # ----------------------------------------------------------------------------- images
 class _Images:
     """The images in name order: ``order`` (rank -> input row), sorted names, positions."""
@@ -323,7 +315,7 @@ def pairs_exhaustive(images: pd.DataFrame, *, max_pairs: int | None = 10_000_000
     imgs = _Images(images, "pairs_exhaustive images", positions=None)
     total = imgs.n * (imgs.n - 1) // 2
     if max_pairs is not None:
-        _int("max_pairs", max_pairs, 0, "pairs_exhaustive")
+        integer("max_pairs", max_pairs, low=0, where="pairs_exhaustive")
         if total > max_pairs:
             raise ParameterError("max_pairs", max_pairs, f"at least n(n-1)/2 = {total} for {imgs.n} images "
                                  "(or None for no limit)", where="pairs_exhaustive")
@@ -353,9 +345,9 @@ def pairs_spatial(images: pd.DataFrame, *, max_num_neighbors: int = 50, max_dist
     """
     w = "pairs_spatial"
     imgs = _Images(images, f"{w} images", positions=True)
-    k = _int("max_num_neighbors", max_num_neighbors, 1, w)
-    kmin = _int("min_num_neighbors", min_num_neighbors, 0, w)
-    dmax = _num("max_distance_m", max_distance_m, w, low=0.0)
+    k = integer("max_num_neighbors", max_num_neighbors, low=1, where=w)
+    kmin = integer("min_num_neighbors", min_num_neighbors, low=0, where=w)
+    dmax = number("max_distance_m", max_distance_m, low=0.0, where=w)
     xyz = imgs.xyz.copy()
     if ignore_z:
         xyz[:, 2] = 0.0
@@ -397,7 +389,7 @@ def pairs_sequential(images: pd.DataFrame, *, overlap: int = 10, quadratic_overl
     """
     w = "pairs_sequential"
     imgs = _Images(images, f"{w} images", positions=None)
-    m = _int("overlap", overlap, 1, w)
+    m = integer("overlap", overlap, low=1, where=w)
     if not isinstance(quadratic_overlap, bool):
         raise ParameterError("quadratic_overlap", quadratic_overlap, "True or False", where=w)
     offs = (1 << np.arange(min(m, 62), dtype=np.int64)) if quadratic_overlap else np.arange(1, m + 1, dtype=np.int64)
@@ -447,8 +439,8 @@ def pairs_summary(pairs: pd.DataFrame, images: pd.DataFrame, *, exhaustive_count
     if (ia < 0).any() or (ib < 0).any():
         bad = pairs.index[(ia < 0) | (ib < 0)][:5].tolist()
         raise TableError(f"pairs table (pairs_summary): rows {bad} name images not in the images table")
-    total = imgs.n * (imgs.n - 1) // 2 if exhaustive_count is None else _int("exhaustive_count", exhaustive_count, 0,
-                                                                               "pairs_summary")
+    total = imgs.n * (imgs.n - 1) // 2 if exhaustive_count is None else integer(
+        "exhaustive_count", exhaustive_count, low=0, where="pairs_summary")
     kinds = pairs["kind"].to_numpy(dtype=object)
     present = [k for k in KINDS if (kinds == k).any()] + sorted({str(k) for k in kinds} - set(KINDS))
     rows = []

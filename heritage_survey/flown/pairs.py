@@ -46,7 +46,7 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -58,11 +58,9 @@ from ._pairs_base import (
     _empty,
     _empty_bits,
     _Images,
-    _int,
     _join,
     _norm3,
     _note_unpaired,
-    _num,
     _sequence_for,
     _spatial_for,
     _table,
@@ -71,6 +69,7 @@ from ._pairs_base import (
     pairs_spatial,
     pairs_summary,
 )
+from .._checks import integer, number
 from ..camera import CAMERAS, Camera
 from ..errors import ParameterError, TableError
 from ..tables import STATIONS, validate
@@ -156,17 +155,17 @@ class PairParams:
     def __post_init__(self) -> None:
         w = "PairParams"
         for name in ("lateral_steps", "convergent_steps", "spatial_neighbors", "sequence_neighbors"):
-            _int(name, getattr(self, name), 0, w)
+            integer(name, getattr(self, name), low=0, where=w)
         if self.cross_max_per_image is not None:
-            _int("cross_max_per_image", self.cross_max_per_image, 1, w)
+            integer("cross_max_per_image", self.cross_max_per_image, low=1, where=w)
         for name in ("position_sd_m", "tolerance_m", "spatial_max_distance_m"):
             v = getattr(self, name)
             if v is not None:
-                _num(name, v, w, low=0.0)
+                number(name, v, low=0.0, where=w)
         for name in ("tolerance_fraction", "sd_factor", "cross_reach"):
-            _num(name, getattr(self, name), w, low=0.0)
-        _num("min_overlap", self.min_overlap, w, low=0.0, high=1.0)
-        _num("cross_max_angle_deg", self.cross_max_angle_deg, w, low=0.0, high=180.0)
+            number(name, getattr(self, name), low=0.0, where=w)
+        number("min_overlap", self.min_overlap, low=0.0, high=1.0, where=w)
+        number("cross_max_angle_deg", self.cross_max_angle_deg, low=0.0, high=180.0, where=w)
         if not isinstance(self.cross, bool):
             raise ParameterError("cross", self.cross, "True or False", where=w)
         if self.camera is not None and not isinstance(self.camera, Camera):
@@ -178,15 +177,41 @@ class PairParams:
 
 
 # ----------------------------------------------------------------------------- the plan
-class _Plan:
-    """Per matched image (``idx``: their ranks, ascending): waypoint, line, station, shot and
-    the planned geometry, as flat per-image columns for the chunked pair tests."""
+@dataclass(frozen=True)
+class _Lines:
+    """The planned waypoints, lines and steps of a stations table.
 
-    def __init__(self, stations: pd.DataFrame, imgs: _Images, row: np.ndarray, ok: np.ndarray,
-                 p: PairParams) -> None:
-        ok = ok & (row >= 0) & imgs.has_pos
-        self.idx = np.flatnonzero(ok)
-        r = row[self.idx]
+    Per stations row: ``wp_codes`` (its waypoint, coded in order of first appearance;
+    ``n_waypoints`` of them), ``surface`` (its surface, coded likewise) and ``xyz``. Per
+    waypoint (its first row): ``w_xyz``, ``w_line`` (line code, lines sorted by surface
+    then line number), ``w_station``, and ``nn_up`` / ``nn_dn``: the waypoint nearest in
+    x, y on the line above / below in the same surface (-1: none). Per line: ``closed`` (a ring: three or
+    more stations, the last within 1.5 steps of the first), ``period`` (highest station + 1),
+    ``d1_line`` (median step between neighbouring stations; the median over lines where a
+    line has none) and ``step_max``. Per surface: ``step_max_s`` (largest lateral step) and
+    ``vert_max_s`` (largest distance to the adjacent line), the KD-tree radius's parts.
+    """
+
+    wp_codes: np.ndarray
+    n_waypoints: int
+    surface: np.ndarray
+    xyz: np.ndarray
+    w_xyz: np.ndarray
+    w_line: np.ndarray
+    w_station: np.ndarray
+    nn_up: np.ndarray
+    nn_dn: np.ndarray
+    closed: np.ndarray
+    period: np.ndarray
+    d1_line: np.ndarray
+    step_max: np.ndarray
+    step_max_s: np.ndarray
+    vert_max_s: np.ndarray
+
+    @classmethod
+    def from_stations(cls, stations: pd.DataFrame) -> _Lines:
+        """Waypoints and lines, the steps along each line, the nearest waypoints on the
+        adjacent lines, and the per-surface reach."""
         wp_codes, _ = pd.factorize(stations["waypoint_id"])
         wp_codes = wp_codes.astype(np.int64)
         nw = int(wp_codes.max()) + 1 if len(wp_codes) else 0
@@ -195,121 +220,213 @@ class _Plan:
         first = np.flatnonzero(np.r_[True, run[1:] > run[:-1]]) if len(wp_codes) else wp_codes
         sf = pd.factorize(stations["surface_id"])[0].astype(np.int64)
         lines = stations["line"].to_numpy(np.int64)
-        lk_raw = sf * (int(lines.max()) + 2) + lines
+        per_surface = int(lines.max()) + 2  # line key = surface * per_surface + line
+        lk_raw = sf * per_surface + lines
         sxyz = stations[["x_m", "y_m", "z_m"]].to_numpy(np.float64)
         wq = sxyz[first]
         w_lk_raw = lk_raw[first]
         w_line_codes, lk_vals = pd.factorize(w_lk_raw, sort=True)
         w_station = stations["station"].to_numpy(np.int64)[first]
-        nl = len(lk_vals)
-        # per line: station count, neighbour chord, closed ring?
-        o = np.lexsort((w_station, w_line_codes))
-        lc, sq = w_line_codes[o], wq[o]
-        step_d = np.linalg.norm(np.diff(sq, axis=0), axis=1)
-        same = lc[1:] == lc[:-1]
-        d1 = pd.Series(step_d[same]).groupby(lc[1:][same]).median().reindex(range(nl)).to_numpy()
-        step_max = np.zeros(nl)  # largest step between neighbouring stations, per line
-        np.maximum.at(step_max, lc[1:][same], step_d[same])
-        n_st = np.bincount(w_line_codes, minlength=nl)
-        smax = np.full(nl, np.iinfo(np.int64).min)
-        np.maximum.at(smax, w_line_codes, w_station)
-        starts = np.flatnonzero(np.r_[True, lc[1:] != lc[:-1]])
-        ends = np.r_[starts[1:] - 1, len(lc) - 1]
-        close_d = np.linalg.norm(sq[ends] - sq[starts], axis=1)
-        self.closed = (n_st >= 3) & (close_d <= 1.5 * np.nan_to_num(d1, nan=0.0) + 1e-9)
-        self.period = smax + 1
-        fallback = float(np.nanmedian(d1)) if np.isfinite(d1).any() else 0.0
-        self.d1_line = np.where(np.isfinite(d1), d1, fallback)
+        closed, period, d1_line, step_max = _line_steps(w_line_codes, w_station, wq, len(lk_vals))
         # nearest waypoint (in x, y) on the line above / below, within the same surface
-        nn_up, nn_dn = self._nearest_on(w_line_codes, wq, pd.Index(lk_vals).get_indexer(lk_vals + 1),
-                                        pd.Index(lk_vals).get_indexer(lk_vals - 1))
-        # per matched image
-        self.wp = wp_codes[r]
-        self.line = w_line_codes[self.wp]
-        self.station = w_station[self.wp]
-        self.surface = sf[r]
-        shot_codes, shot_vals = pd.factorize(stations["shot"])  # a few values: test them, not 1M strings
-        shot_vals = np.asarray(shot_vals, dtype=object)
-        is_c = np.r_[shot_vals == "center", False][shot_codes]  # code -1 (missing) -> the False
-        self.is_centre = is_c[r]
-        tilted = np.r_[np.isin(shot_vals, list(_TILTED)), False][shot_codes][r]
-        self.q = sxyz[r]
-        self.f = imgs.xyz[self.idx]
-        tq = stations[["target_x_m", "target_y_m", "target_z_m"]].to_numpy(np.float64, na_value=np.nan)
-        t = tq[r]
-        self.aim = self.f + (t - self.q)  # the planned aim point moved with the flown position
-        dist = _norm3(t - self.q)
+        nn_up, nn_dn = _nearest_on(w_line_codes, wq, pd.Index(lk_vals).get_indexer(lk_vals + 1),
+                                   pd.Index(lk_vals).get_indexer(lk_vals - 1))
+        # per surface: the largest lateral step and distance to the adjacent line (KD radius)
+        line_surface = w_lk_raw[np.unique(w_line_codes, return_index=True)[1]] // per_surface
+        ns = int(sf.max()) + 1 if len(sf) else 0
+        step_max_s = np.zeros(ns)
+        np.maximum.at(step_max_s, line_surface, step_max)
+        vert_max_s = np.zeros(ns)
+        for nn in (nn_up, nn_dn):
+            has = nn >= 0
+            np.maximum.at(vert_max_s, line_surface[w_line_codes[has]], np.linalg.norm(wq[nn[has]] - wq[has], axis=1))
+        return cls(wp_codes, nw, sf, sxyz, wq, w_line_codes, w_station, nn_up, nn_dn, closed, period, d1_line, step_max,
+                   step_max_s, vert_max_s)
+
+
+def _line_steps(w_line: np.ndarray, w_station: np.ndarray, w_xyz: np.ndarray,
+                nl: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per line (of ``nl``): closed ring?, period (highest station + 1), the median step
+    between neighbouring stations (the median over lines where a line has none) and the
+    largest step."""
+    o = np.lexsort((w_station, w_line))
+    lc, sq = w_line[o], w_xyz[o]
+    step_d = np.linalg.norm(np.diff(sq, axis=0), axis=1)
+    same = lc[1:] == lc[:-1]
+    d1 = pd.Series(step_d[same]).groupby(lc[1:][same]).median().reindex(range(nl)).to_numpy()
+    step_max = np.zeros(nl)  # largest step between neighbouring stations, per line
+    np.maximum.at(step_max, lc[1:][same], step_d[same])
+    n_st = np.bincount(w_line, minlength=nl)
+    smax = np.full(nl, np.iinfo(np.int64).min)
+    np.maximum.at(smax, w_line, w_station)
+    starts = np.flatnonzero(np.r_[True, lc[1:] != lc[:-1]])
+    ends = np.r_[starts[1:] - 1, len(lc) - 1]
+    close_d = np.linalg.norm(sq[ends] - sq[starts], axis=1)
+    closed = (n_st >= 3) & (close_d <= 1.5 * np.nan_to_num(d1, nan=0.0) + 1e-9)
+    fallback = float(np.nanmedian(d1)) if np.isfinite(d1).any() else 0.0
+    return closed, smax + 1, np.where(np.isfinite(d1), d1, fallback), step_max
+
+
+def _nearest_on(line_codes: np.ndarray, xyz: np.ndarray, *targets: np.ndarray) -> list[np.ndarray]:
+    """For each waypoint and each ``target`` (line -> line), the nearest waypoint in x, y on
+    ``target[its line]`` (-1: none); one KD-tree (lines kept apart by an offset) for all."""
+    outs = []
+    ext = np.ptp(xyz[:, :2], axis=0).max() + 1.0 if len(xyz) else 1.0
+    sep = 10.0 * ext
+    tree = None
+    for target_line in targets:
+        out = np.full(len(line_codes), -1, np.int64)
+        want = target_line[line_codes]
+        has = want >= 0
+        if has.any():
+            if tree is None:
+                tree = cKDTree(np.c_[xyz[:, :2], line_codes * sep])
+            _, j = tree.query(np.c_[xyz[has, :2], want[has] * sep], k=1, workers=_WORKERS)
+            out[has] = np.where(line_codes[j] == want[has], j, -1)
+        outs.append(out)
+    return outs
+
+
+@dataclass(frozen=True)
+class _Views:
+    """The planned view of each image, moved with its flown position: ``aim`` point,
+    unit view direction ``dir``, image axes ``right`` (horizontal, perpendicular to the
+    view) and ``up`` (right x view), ``steep`` (within ~10 deg of vertical: orientation
+    unknown, the width both ways) and the footprint ``w`` x ``h`` at the planned distance."""
+
+    aim: np.ndarray
+    dir: np.ndarray
+    right: np.ndarray
+    up: np.ndarray
+    steep: np.ndarray
+    w: np.ndarray
+    h: np.ndarray
+
+    @classmethod
+    def of(cls, flown: np.ndarray, planned: np.ndarray, target: np.ndarray, camera: Camera) -> _Views:
+        """Views from the flown and planned positions and the planned aim points (all (n, 3))."""
+        dist = _norm3(target - planned)
         with np.errstate(invalid="ignore", divide="ignore"):
-            d = (t - self.q) / dist[:, None]
-        self.dir = d
-        # image axes: right = horizontal, perpendicular to the view; up = right x view
+            d = (target - planned) / dist[:, None]
         right = np.c_[d[:, 1], -d[:, 0], np.zeros(len(d))]
         rn = np.hypot(right[:, 0], right[:, 1])
-        self.steep = ~(rn > 0.17)  # within ~10 deg of vertical: orientation unknown, width both ways
-        right = np.where(self.steep[:, None], [1.0, 0.0, 0.0], right / np.where(rn > 0, rn, 1.0)[:, None])
+        steep = ~(rn > 0.17)
+        right = np.where(steep[:, None], [1.0, 0.0, 0.0], right / np.where(rn > 0, rn, 1.0)[:, None])
         up = np.cross(right, d) if len(d) else np.zeros((0, 3))
-        fp = (p.camera or CAMERAS["p4rtk"]).footprint_m(1.0)
-        self.w, self.h = dist * fp.width_m, dist * fp.height_m
-        # convergent: the waypoint a tilted shot aims at (the adjacent line whose straight
-        # shot's aim point is nearer the tilted shot's aim point: the design's choice)
-        centre_row = np.full(nw, -1, np.int64)
-        centre_row[wp_codes[is_c]] = np.flatnonzero(is_c)
-        self.aims_at = np.full(len(self.idx), -1, np.int64)
-        tl = np.flatnonzero(tilted)
-        if len(tl):
-            wt, ttl = self.wp[tl], t[tl]
-            cand = np.stack([nn_up[wt], nn_dn[wt]], axis=1)
-            crow = np.where(cand >= 0, centre_row[np.maximum(cand, 0)], -1)
-            gap = np.where(crow >= 0, _norm3(tq[np.maximum(crow, 0)] - ttl[:, None, :]), np.inf)
-            gap = np.where(np.isnan(gap), np.inf, gap)
-            chosen = cand[np.arange(len(cand)), np.argmin(gap, axis=1)]
-            own = centre_row[wt]
-            shift = np.where(own >= 0, _norm3(tq[np.maximum(own, 0)] - ttl), np.inf)
-            self.aims_at[tl] = np.where(gap.min(axis=1) <= 0.5 * shift, chosen, -1)
-        # flat per-image columns for the chunked tests (-1 / never-equal where absent)
+        fp = camera.footprint_m(1.0)
+        return cls(flown + (target - planned), d, right, up, steep, dist * fp.width_m, dist * fp.height_m)
+
+
+def _shot_kinds(stations: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Per stations row: a straight (``center``) shot? a tilted (up, down) one?"""
+    shot_codes, shot_vals = pd.factorize(stations["shot"])  # a few values: test them, not 1M strings
+    shot_vals = np.asarray(shot_vals, dtype=object)
+    is_c = np.r_[shot_vals == "center", False][shot_codes]  # code -1 (missing) -> the False
+    tilted = np.r_[np.isin(shot_vals, list(_TILTED)), False][shot_codes]
+    return is_c, tilted
+
+
+def _convergent_targets(lines: _Lines, is_centre_row: np.ndarray, row_targets: np.ndarray, wp: np.ndarray,
+                        targets: np.ndarray, tilted: np.ndarray) -> np.ndarray:
+    """Per image (its waypoint ``wp``, planned aim point ``targets``, ``tilted`` shot?) the
+    waypoint a tilted shot aims at, -1 for none: of the two adjacent lines, the one whose
+    straight shot's aim point (``row_targets``: per stations row) is nearer the tilted
+    shot's (the design's choice), kept where that is at most half as far as the straight
+    shot of its own waypoint."""
+    centre_row = np.full(lines.n_waypoints, -1, np.int64)
+    centre_row[lines.wp_codes[is_centre_row]] = np.flatnonzero(is_centre_row)
+    aims_at = np.full(len(wp), -1, np.int64)
+    tl = np.flatnonzero(tilted)
+    if len(tl):
+        wt, ttl = wp[tl], targets[tl]
+        cand = np.stack([lines.nn_up[wt], lines.nn_dn[wt]], axis=1)
+        crow = np.where(cand >= 0, centre_row[np.maximum(cand, 0)], -1)
+        gap = np.where(crow >= 0, _norm3(row_targets[np.maximum(crow, 0)] - ttl[:, None, :]), np.inf)
+        gap = np.where(np.isnan(gap), np.inf, gap)
+        chosen = cand[np.arange(len(cand)), np.argmin(gap, axis=1)]
+        own = centre_row[wt]
+        shift = np.where(own >= 0, _norm3(row_targets[np.maximum(own, 0)] - ttl), np.inf)
+        aims_at[tl] = np.where(gap.min(axis=1) <= 0.5 * shift, chosen, -1)
+    return aims_at
+
+
+class _Plan:
+    """Per matched image (``idx``: their ranks, ascending): waypoint, line, station, shot and
+    the planned geometry, as flat per-image columns for the chunked pair tests."""
+
+    def __init__(self, stations: pd.DataFrame, imgs: _Images, row: np.ndarray, ok: np.ndarray,
+                 p: PairParams) -> None:
+        lines = _Lines.from_stations(stations)
+        ok = ok & (row >= 0) & imgs.has_pos
+        self.idx = np.flatnonzero(ok)
+        r = row[self.idx]
+        # per matched image: its place on the plan
+        self.wp = lines.wp_codes[r]
+        self.line = lines.w_line[self.wp]
+        self.station = lines.w_station[self.wp]
+        self.surface = lines.surface[r]
+        is_c, tilted = _shot_kinds(stations)
+        self.is_centre = is_c[r]
+        # planned and flown positions, the planned views
+        self.q = lines.xyz[r]
+        self.f = imgs.xyz[self.idx]
+        tq = stations[["target_x_m", "target_y_m", "target_z_m"]].to_numpy(np.float64, na_value=np.nan)
+        views = _Views.of(self.f, self.q, tq[r], p.camera or CAMERAS["p4rtk"])
+        self.aim, self.dir, self.steep, self.w, self.h = views.aim, views.dir, views.steep, views.w, views.h
+        # convergent: the waypoint a tilted shot aims at
+        self.aims_at = _convergent_targets(lines, is_c, tq, self.wp, tq[r], tilted[r])
+        # per line and per surface
+        self.closed, self.period, self.d1_line = lines.closed, lines.period, lines.d1_line
+        self.step_max_s, self.vert_max_s = lines.step_max_s, lines.vert_max_s
+        self._lookup_columns(lines, views)
+
+    def _lookup_columns(self, lines: _Lines, views: _Views) -> None:
+        """The flat per-image columns of the chunked tests (-1 / never-equal where absent):
+        the adjacent lines' nearest waypoints, the line and station aimed at, one contiguous
+        array per coordinate; integer codes as int32 where they fit."""
         has_aim = self.aims_at >= 0
         at = np.maximum(self.aims_at, 0)
-        self.nn_up_i, self.nn_dn_i = nn_up[self.wp], nn_dn[self.wp]
-        self.aims_line = np.where(has_aim, w_line_codes[at] if nw else -1, -1)
-        self.aims_station = np.where(has_aim, w_station[at] if nw else 0, 0)
+        nw = lines.n_waypoints
+        self.nn_up_i, self.nn_dn_i = lines.nn_up[self.wp], lines.nn_dn[self.wp]
+        self.aims_line = np.where(has_aim, lines.w_line[at] if nw else -1, -1)
+        self.aims_station = np.where(has_aim, lines.w_station[at] if nw else 0, 0)
         self.fx, self.fy, self.fz = (np.ascontiguousarray(self.f[:, c]) for c in range(3))
         self.qx, self.qy, self.qz = (np.ascontiguousarray(self.q[:, c]) for c in range(3))
         self.ax, self.ay, self.az = (np.ascontiguousarray(self.aim[:, c]) for c in range(3))
-        self.rx, self.ry, self.rz = (np.ascontiguousarray(right[:, c]) for c in range(3))
-        self.ux, self.uy, self.uz = (np.ascontiguousarray(up[:, c]) for c in range(3))
+        self.rx, self.ry, self.rz = (np.ascontiguousarray(views.right[:, c]) for c in range(3))
+        self.ux, self.uy, self.uz = (np.ascontiguousarray(views.up[:, c]) for c in range(3))
         for name in ("wp", "line", "station", "period", "nn_up_i", "nn_dn_i", "aims_line", "aims_station"):
             v = getattr(self, name)  # int32 where it fits: half the memory traffic in the tests
             if not len(v) or np.abs(v).max() < 2**30:
                 setattr(self, name, v.astype(np.int32))
-        # per surface: the largest lateral step and distance to the adjacent line (KD radius)
-        line_surface = w_lk_raw[np.unique(w_line_codes, return_index=True)[1]] // (int(lines.max()) + 2)
-        ns = int(sf.max()) + 1 if len(sf) else 0
-        self.step_max_s = np.zeros(ns)
-        np.maximum.at(self.step_max_s, line_surface, step_max)
-        self.vert_max_s = np.zeros(ns)
-        for nn in (nn_up, nn_dn):
-            has = nn >= 0
-            np.maximum.at(self.vert_max_s, line_surface[w_line_codes[has]], np.linalg.norm(wq[nn[has]] - wq[has], axis=1))
 
-    @staticmethod
-    def _nearest_on(line_codes: np.ndarray, xyz: np.ndarray, *targets: np.ndarray) -> list[np.ndarray]:
-        """For each waypoint and each ``target`` (line -> line), the nearest waypoint in x, y on
-        ``target[its line]`` (-1: none); one KD-tree (lines kept apart by an offset) for all."""
-        outs = []
-        ext = np.ptp(xyz[:, :2], axis=0).max() + 1.0 if len(xyz) else 1.0
-        sep = 10.0 * ext
-        tree = None
-        for target_line in targets:
-            out = np.full(len(line_codes), -1, np.int64)
-            want = target_line[line_codes]
-            has = want >= 0
-            if has.any():
-                if tree is None:
-                    tree = cKDTree(np.c_[xyz[:, :2], line_codes * sep])
-                _, j = tree.query(np.c_[xyz[has, :2], want[has] * sep], k=1, workers=_WORKERS)
-                out[has] = np.where(line_codes[j] == want[has], j, -1)
-            outs.append(out)
-        return outs
+
+class _Tolerance(NamedTuple):
+    """The position error (horizontal, vertical standard deviation of one flown position)
+    and, per matched image, the tolerances on the flown offsets it gives."""
+
+    sd_h: float
+    sd_v: float
+    tol_h: np.ndarray
+    tol_v: np.ndarray
+
+
+def _tolerances(plan: _Plan, p: PairParams) -> _Tolerance:
+    """``position_sd_m`` or the robust sd of flown - planned positions; per image
+    ``tolerance_m`` or ``max(sd_factor * sqrt(2) * sd, tolerance_fraction * Δs)``, Δs the
+    median step of its line."""
+    off = plan.f - plan.q
+    if p.position_sd_m is not None:
+        sd_h = sd_v = p.position_sd_m
+    else:
+        sd_h, sd_v = _robust_sd(off[:, :2].ravel() - 0.0), _robust_sd(off[:, 2])
+    ds = plan.d1_line[plan.line] if len(plan.idx) else np.zeros(0)
+    if p.tolerance_m is not None:
+        tol_h = tol_v = np.full(len(plan.idx), p.tolerance_m)
+    else:
+        tol_h = np.maximum(p.sd_factor * math.sqrt(2) * sd_h, p.tolerance_fraction * ds)
+        tol_v = np.maximum(p.sd_factor * math.sqrt(2) * sd_v, p.tolerance_fraction * ds)
+    return _Tolerance(sd_h, sd_v, tol_h, tol_v)
 
 
 def _robust_sd(v: np.ndarray) -> float:
@@ -389,19 +506,7 @@ def pairs_from_plan(images: pd.DataFrame, stations: pd.DataFrame, *, params: Pai
     validate(stations, STATIONS, where="pairs_from_plan stations")
     row, ok = _shot_rows(images, stations, imgs, p)
     plan = _Plan(stations, imgs, row, ok, p)
-
-    # tolerances from the position error
-    off = plan.f - plan.q
-    if p.position_sd_m is not None:
-        sd_h = sd_v = p.position_sd_m
-    else:
-        sd_h, sd_v = _robust_sd(off[:, :2].ravel() - 0.0), _robust_sd(off[:, 2])
-    ds = plan.d1_line[plan.line] if len(plan.idx) else np.zeros(0)
-    if p.tolerance_m is not None:
-        tol_h = tol_v = np.full(len(plan.idx), p.tolerance_m)
-    else:
-        tol_h = np.maximum(p.sd_factor * math.sqrt(2) * sd_h, p.tolerance_fraction * ds)
-        tol_v = np.maximum(p.sd_factor * math.sqrt(2) * sd_v, p.tolerance_fraction * ds)
+    sd_h, sd_v, tol_h, tol_v = _tolerances(plan, p)
 
     # the plan links: sorted by (image_a, image_b), one row per pair, no repeats
     big = _links(plan, _candidates(plan, p, tol_h, tol_v), p, tol_h, tol_v) if len(plan.idx) >= 2 else []

@@ -38,6 +38,7 @@ import pandas as pd
 
 from .cuts import _AXES, _MIN_POINTS, _find_cut, _goes_below, _Node, _thin
 from .ground import _CHUNK, _clutter_grid, _kept, _terrain
+from .._checks import as_points, fraction, integer, is_integer, non_negative, number, positive
 from ..errors import GeometryError, ParameterError
 from ..tables import PARTS, validate
 
@@ -46,19 +47,6 @@ __all__ = ["SegmentParams", "Segmentation", "segment_points", "segment_structure
 _log = logging.getLogger(__name__)
 
 _MAX_SLICES = 4000        # slices along one axis
-
-
-def _check(name: str, value: Any, ok: bool, valid: str) -> None:
-    if not ok:
-        raise ParameterError(name, value, valid, where="SegmentParams")
-
-
-def _finite_num(v: Any) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and bool(np.isfinite(v))
-
-
-def _int(v: Any) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 @dataclass(frozen=True)
@@ -154,41 +142,31 @@ class SegmentParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        pos = "a finite number > 0"
-        nonneg = "a finite number >= 0"
-        if self.slice_m is not None:
-            _check("slice_m", self.slice_m, _finite_num(self.slice_m) and self.slice_m > 0, pos + " or None")
+        w = "SegmentParams"
+        positive("slice_m", self.slice_m, where=w, allow_none=True)
         for name in ("min_part_m", "min_jump_m", "min_gap_m", "penalty"):
-            v = getattr(self, name)
-            _check(name, v, _finite_num(v) and v > 0, pos)
+            positive(name, getattr(self, name), where=w)
         for name in ("filter_m", "envelope_m", "min_step_m"):
-            v = getattr(self, name)
-            _check(name, v, _finite_num(v) and v >= 0, nonneg)
-        v = self.min_slope_change_deg
-        _check("min_slope_change_deg", v, _finite_num(v) and 0 < v < 180, "a number of degrees in (0, 180)")
+            non_negative(name, getattr(self, name), where=w)
+        number("min_slope_change_deg", self.min_slope_change_deg, where=w, low=0.0, high=180.0, low_open=True,
+               high_open=True)
         for name in ("min_step_fraction", "min_extent_change", "clutter_fraction", "min_part_fraction"):
-            v = getattr(self, name)
-            _check(name, v, _finite_num(v) and 0 <= v < 1, "a number in [0, 1)")
-        mp = self.max_parts
-        _check("max_parts", mp, mp is None or (_int(mp) and mp >= 1), "an integer >= 1 or None")
+            fraction(name, getattr(self, name), where=w, high_open=True)
+        integer("max_parts", self.max_parts, where=w, low=1, allow_none=True)
         axes = self.axes
         if isinstance(axes, str):
             axes = tuple(axes)
         ok = isinstance(axes, (tuple, list)) and len(axes) > 0 and all(a in _AXES for a in axes) \
             and len(set(axes)) == len(axes)
-        _check("axes", self.axes, ok, "a non-empty tuple of distinct axes from 'x', 'y', 'z'")
+        if not ok:
+            raise ParameterError("axes", self.axes, "a non-empty tuple of distinct axes from 'x', 'y', 'z'", where=w)
         object.__setattr__(self, "axes", tuple(axes))
-        v = self.ground_tolerance_m
-        _check("ground_tolerance_m", v, v is None or (_finite_num(v) and v >= 0), nonneg + " or None")
-        v = self.ground_window_m
-        _check("ground_window_m", v, v is None or (_finite_num(v) and v > 0), pos + " or None")
-        v = self.isolation_m
-        _check("isolation_m", v, v is None or (_finite_num(v) and v > 0), pos + " or None")
-        v = self.clutter_min_neighbors
-        _check("clutter_min_neighbors", v, _int(v) and v >= 0, "an integer >= 0")
-        v = self.max_profile_points
-        _check("max_profile_points", v, _int(v) and v >= 1000, "an integer >= 1000")
-        _check("seed", self.seed, _int(self.seed) and self.seed >= 0, "an integer >= 0")
+        non_negative("ground_tolerance_m", self.ground_tolerance_m, where=w, allow_none=True)
+        positive("ground_window_m", self.ground_window_m, where=w, allow_none=True)
+        positive("isolation_m", self.isolation_m, where=w, allow_none=True)
+        integer("clutter_min_neighbors", self.clutter_min_neighbors, where=w, low=0)
+        integer("max_profile_points", self.max_profile_points, where=w, low=1000)
+        integer("seed", self.seed, where=w, low=0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -239,7 +217,7 @@ class Segmentation:
             if len(hit) == 0:
                 raise ParameterError("part", part, f"a part name among {self.parts['name'].tolist()}")
             return int(self.parts.loc[hit[0], "part_id"])
-        if not _int(part) or not 0 <= part < len(self.parts):
+        if not is_integer(part) or not 0 <= part < len(self.parts):
             raise ParameterError("part", part, f"a part id in 0..{len(self.parts) - 1} or a part name")
         return int(part)
 
@@ -257,26 +235,7 @@ class Segmentation:
         return xyz[self.part_mask(part)]
 
 
-# ------------------------------------------------------------------------ validation
-
-
-def _as_points(xyz_local: Any) -> np.ndarray:
-    try:
-        xyz = np.asarray(xyz_local, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise GeometryError(f"xyz_local must be an (N, 3) array of numbers ({exc})") from None
-    if xyz.ndim != 2 or xyz.shape[1] != 3:
-        raise GeometryError(f"xyz_local must be an (N, 3) array, got shape {xyz.shape}")
-    if xyz.shape[0] < _MIN_POINTS:
-        raise GeometryError(f"xyz_local has {xyz.shape[0]} points; segmentation needs at least {_MIN_POINTS}")
-    for a in range(0, len(xyz), _CHUNK):
-        chunk = xyz[a:a + _CHUNK]
-        if not np.isfinite(chunk).all():
-            bad = a + np.flatnonzero(~np.isfinite(chunk).all(axis=1))
-            raise GeometryError(
-                f"xyz_local has NaN or infinite coordinates (first at rows {bad[:5].tolist()}); drop them first"
-            )
-    return xyz
+# ------------------------------------------------------------------------ helpers
 
 
 def _names(n: int) -> list[str]:
@@ -316,7 +275,7 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
         Fewer than 30 points, non-finite coordinates, zero extent, or too few points
         left after removing ground and clutter.
     ParameterError
-        A parameter out of range (named).
+        A parameter out of range (named), or ``xyz_local`` not an (N, 3) array.
 
     Examples
     --------
@@ -331,6 +290,48 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
     >>> seg.parts["name"].tolist(), round(float(seg.cuts["position_m"].iloc[0]))
     (['A', 'B'], 12)
     """
+    p = _resolve_params(params, overrides)
+    xyz = as_points(xyz_local, "xyz_local", where="segment_points", min_points=_MIN_POINTS)
+    prof = _profiled_points(xyz, p)
+    s = _slice_width(prof.sub, p)
+    tree = _search_cuts(prof.sub, s, p)
+    labels, bmin, bmax = _label_points(xyz, prof, tree, s, p)
+    parts = _parts_table(prof.sub, tree, labels, bmin, bmax)
+    labels.flags.writeable = False
+    _log.info("segmented %d points into %d parts with %d cuts (slice %.3g m)", len(xyz), len(tree.leaves),
+              len(tree.cuts), s)
+    return Segmentation(parts, labels, _cuts_table(tree.cuts), _profiles_table(tree.profiles), p, s)
+
+
+# ------------------------------------------------------------------------ the phases
+
+
+@dataclass(frozen=True)
+class _Profiled:
+    """The points the profiles are computed on: a deterministic subsample with ground and
+    clutter removed (``sub``), and what labelling needs to remove them again at full
+    resolution: the clutter grid (``lin``, ``dense``; None without one) and the terrain."""
+
+    sub: np.ndarray
+    lin: np.ndarray | None
+    dense: np.ndarray | None
+    terrain: Any
+
+
+@dataclass(frozen=True)
+class _CutTree:
+    """The result of the recursive search: every node (the root, then the two children of
+    each cut), the leaves (the parts, in the order names and ids are given), the cuts in the
+    order found, and the profiles of each analysed node."""
+
+    nodes: list[_Node]
+    leaves: list[int]
+    cuts: list[dict]
+    profiles: list[pd.DataFrame]
+
+
+def _resolve_params(params: SegmentParams | None, overrides: dict[str, Any]) -> SegmentParams:
+    """``params`` (default ``SegmentParams()``) with ``overrides`` applied, each a field."""
     p = params if params is not None else SegmentParams()
     if not isinstance(p, SegmentParams):
         raise ParameterError("params", p, "a SegmentParams or None")
@@ -340,11 +341,14 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
         if unknown:
             raise ParameterError(unknown[0], overrides[unknown[0]], "a field of SegmentParams: " + ", ".join(sorted(valid)))
         p = replace(p, **overrides)
-    xyz = _as_points(xyz_local)
+    return p
+
+
+def _profiled_points(xyz: np.ndarray, p: SegmentParams) -> _Profiled:
+    """The clutter grid of all points, then the seeded subsample of at most
+    ``max_profile_points`` less its clutter, points below the foot and terrain points."""
     n = len(xyz)
     lin, dense = _clutter_grid(xyz, p) if p.isolation_m is not None else (None, None)
-
-    # deterministic subsample for the profiles
     if n > p.max_profile_points:
         sub_rows = np.sort(np.random.default_rng(p.seed).integers(0, n, p.max_profile_points))
     else:
@@ -361,29 +365,89 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
             f"(z < -{p.ground_tolerance_m} m or near the terrain) and clutter; at least {_MIN_POINTS} are needed "
             "(check the frame, or relax ground_tolerance_m / isolation_m)"
         )
+    return _Profiled(sub, lin, dense, terrain)
+
+
+def _slice_width(sub: np.ndarray, p: SegmentParams) -> float:
+    """``slice_m``, or the extent of the points' core (0.5 to 99.5 % quantiles, stray
+    points aside; at least 5 % of the full extent) / 240; at most ``_MAX_SLICES`` slices."""
     ext = float((sub.max(axis=0) - sub.min(axis=0)).max())
     if ext <= 0:
         raise GeometryError("the points have zero extent: all at one position")
-    core = float(np.diff(np.quantile(_thin(sub), [0.005, 0.995], axis=0), axis=0).max())  # stray points aside
-    s = float(p.slice_m) if p.slice_m is not None else max(core, 0.05 * ext) / 240.0
+    core_extent = float(np.diff(np.quantile(_thin(sub), [0.005, 0.995], axis=0), axis=0).max())
+    s = float(p.slice_m) if p.slice_m is not None else max(core_extent, 0.05 * ext) / 240.0
     if ext / s > _MAX_SLICES:
         raise ParameterError("slice_m", p.slice_m, f"a width >= {ext / _MAX_SLICES:.4g} m for this cloud "
                              f"(at most {_MAX_SLICES} slices along its {ext:.4g} m extent)")
+    return s
 
-    # recursive splitting
+
+def _stray_margin(p: SegmentParams, s: float) -> float:
+    """How far beyond a part's 0.1..99.9 % box its stray points lie."""
+    return max(p.isolation_m or 1.0, 3 * s)
+
+
+def _drop_strays(sub: np.ndarray, rows: np.ndarray, ctx: np.ndarray, box_axes: slice, margin: float,
+                 p: SegmentParams) -> tuple[np.ndarray, np.ndarray]:
+    """``rows`` and ``ctx`` (rows of ``sub``) less the stray points: beyond the 0.1..99.9 %
+    box of ``rows``, on the axes ``box_axes``, by more than ``margin``. Nothing is dropped
+    without ``isolation_m`` or from fewer than ``2 * _MIN_POINTS`` rows."""
+    if p.isolation_m is None or len(rows) < 2 * _MIN_POINTS:
+        return rows, ctx
+    b = np.quantile(_thin(sub[rows]), [0.001, 0.999], axis=0)
+    lo_b, hi_b = b[0] - margin, b[1] + margin
+
+    def inside(r: np.ndarray) -> np.ndarray:
+        return r[((sub[r][:, box_axes] >= lo_b[box_axes]) & (sub[r][:, box_axes] <= hi_b[box_axes])).all(axis=1)]
+
+    return inside(rows), inside(ctx)
+
+
+def _split(node: _Node, pts: np.ndarray, cut: dict, sub: np.ndarray, nodes: list[_Node], s: float, margin: float,
+           p: SegmentParams) -> list[int]:
+    """Cut ``node`` (its points ``pts``, rows of ``sub``) in two: appends its 'below' and
+    'above' children to ``nodes``, records the cut on it (with the junction band of a step
+    cut) and returns the children's ids."""
+    a = _AXES.index(cut["axis"])
+    pos = cut["position_m"]
+    below = pts[:, a] < pos
+    kids = []
+    # the profiles of parts split off sideways leave out the junction (a shared wall)
+    away = np.abs(pts[:, a] - pos) > 2 * s if a != 2 else np.ones(len(pts), dtype=bool)
+    for side, m in (("below", below & away), ("above", ~below & away)):
+        kid_pts = pts[m]
+        lo, hi = node.lo.copy(), node.hi.copy()
+        (hi if side == "below" else lo)[a] = pos
+        cx, cy = node.cx, node.cy
+        if a != 2:  # parts split off sideways get their own axis
+            cx = float(0.5 * sum(np.quantile(kid_pts[:, 0], [0.02, 0.98])))
+            cy = float(0.5 * sum(np.quantile(kid_pts[:, 1], [0.02, 0.98])))
+        cz = sub[node.ctx]
+        if a == 2:
+            env = max(p.envelope_m, p.min_part_m)
+            cm = (cz[:, 2] >= lo[2] - env) & (cz[:, 2] < hi[2] + env)
+        else:
+            cm = ((cz[:, a] < pos) == (side == "below")) & (np.abs(cz[:, a] - pos) > 2 * s)
+        rows, ctx = _drop_strays(sub, node.idx[m], node.ctx[cm], slice(0, 2), margin, p)
+        kid = _Node(len(nodes), rows, ctx, lo, hi, cx, cy, (cut["axis"], pos, side))
+        nodes.append(kid)
+        kids.append(kid.id)
+    band, zlim, low = 0.0, -np.inf, 0
+    if cut["kind"] == "step":  # junction points below the lower roof line go to the lower part
+        z98 = [float(np.quantile(sub[nodes[k].idx, 2], 0.98)) for k in kids]
+        low = int(np.argmin(z98))
+        band, zlim = 2 * s, z98[low] + s
+    node.cut, node.children = (a, pos, band, zlim, low), (kids[0], kids[1])
+    return kids
+
+
+def _search_cuts(sub: np.ndarray, s: float, p: SegmentParams) -> _CutTree:
+    """The recursive search: the largest open part is profiled and cut, until no part has a
+    significant cut or ``max_parts`` is reached; the leaves sorted by height, then x, then y
+    of their box."""
     inf = np.full(3, np.inf)
-    margin = max(p.isolation_m or 1.0, 3 * s)
-
-    def core(rows: np.ndarray, ctx: np.ndarray, box_axes: slice) -> tuple[np.ndarray, np.ndarray]:
-        """Leave out stray points, beyond the 0.1..99.9 % box of ``rows`` by more than ``margin``."""
-        if p.isolation_m is None or len(rows) < 2 * _MIN_POINTS:
-            return rows, ctx
-        b = np.quantile(_thin(sub[rows]), [0.001, 0.999], axis=0)
-        lo_b, hi_b = b[0] - margin, b[1] + margin
-        inside = lambda r: r[((sub[r][:, box_axes] >= lo_b[box_axes]) & (sub[r][:, box_axes] <= hi_b[box_axes])).all(axis=1)]
-        return inside(rows), inside(ctx)
-
-    root_rows, _ = core(np.arange(len(sub)), np.arange(0), slice(0, 3))
+    margin = _stray_margin(p, s)
+    root_rows, _ = _drop_strays(sub, np.arange(len(sub)), np.arange(0), slice(0, 3), margin, p)
     nodes = [_Node(0, root_rows, root_rows, -inf, inf.copy(), 0.0, 0.0)]
     leaves, open_ = [0], [0]
     profiles: list[pd.DataFrame] = []
@@ -398,56 +462,33 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
         cut = _find_cut(node, pts, sub[node.ctx], s, p, profiles)
         if cut is None:
             continue
-        a = _AXES.index(cut["axis"])
-        pos = cut["position_m"]
-        below = pts[:, a] < pos
-        kids = []
-        # the profiles of parts split off sideways leave out the junction (a shared wall)
-        away = np.abs(pts[:, a] - pos) > 2 * s if a != 2 else np.ones(len(pts), dtype=bool)
-        for side, m in (("below", below & away), ("above", ~below & away)):
-            kid_pts = pts[m]
-            lo, hi = node.lo.copy(), node.hi.copy()
-            (hi if side == "below" else lo)[a] = pos
-            cx, cy = node.cx, node.cy
-            if a != 2:  # parts split off sideways get their own axis
-                cx = float(0.5 * sum(np.quantile(kid_pts[:, 0], [0.02, 0.98])))
-                cy = float(0.5 * sum(np.quantile(kid_pts[:, 1], [0.02, 0.98])))
-            cz = sub[node.ctx]
-            if a == 2:
-                env = max(p.envelope_m, p.min_part_m)
-                cm = (cz[:, 2] >= lo[2] - env) & (cz[:, 2] < hi[2] + env)
-            else:
-                cm = ((cz[:, a] < pos) == (side == "below")) & (np.abs(cz[:, a] - pos) > 2 * s)
-            rows, ctx = core(node.idx[m], node.ctx[cm], slice(0, 2))
-            kid = _Node(len(nodes), rows, ctx, lo, hi, cx, cy, (cut["axis"], pos, side))
-            nodes.append(kid)
-            kids.append(kid.id)
-        band, zlim, low = 0.0, -np.inf, 0
-        if cut["kind"] == "step":  # junction points below the lower roof line go to the lower part
-            z98 = [float(np.quantile(sub[nodes[k].idx, 2], 0.98)) for k in kids]
-            low = int(np.argmin(z98))
-            band, zlim = 2 * s, z98[low] + s
-        node.cut, node.children = (a, pos, band, zlim, low), (kids[0], kids[1])
+        kids = _split(node, pts, cut, sub, nodes, s, margin, p)
         cuts.append({"node": nid, **cut})
-        _log.debug("node %d: %s cut at %.2f m (%s, strength %.2f)", nid, cut["axis"], pos, cut["kind"], cut["strength"])
+        _log.debug("node %d: %s cut at %.2f m (%s, strength %.2f)", nid, cut["axis"], cut["position_m"], cut["kind"],
+                   cut["strength"])
         leaves.remove(nid)
         leaves += kids
         open_ += kids
-
     # names and ids: by height, then x, then y of the part's box
     leaves.sort(key=lambda k: (nodes[k].lo[2], nodes[k].lo[0], nodes[k].lo[1], k))
-    part_of = np.full(len(nodes), -1, dtype=np.int32)
-    part_of[leaves] = np.arange(len(leaves), dtype=np.int32)
+    return _CutTree(nodes, leaves, cuts, profiles)
 
-    # label every point through the cut tree, in chunks; bounds per part
+
+def _label_points(xyz: np.ndarray, prof: _Profiled, tree: _CutTree, s: float,
+                  p: SegmentParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every point through the cut tree, in chunks: its part id, or -1 for ground, clutter
+    and strays (beyond its part's 0.1..99.9 % box by more than the stray margin). Returns
+    the labels and the per-part bounds of the labelled points (min, max; +-inf where none)."""
+    nodes, leaves, sub = tree.nodes, tree.leaves, prof.sub
+    n, npart = len(xyz), len(leaves)
+    part_of = np.full(len(nodes), -1, dtype=np.int32)
+    part_of[leaves] = np.arange(npart, dtype=np.int32)
     labels = np.empty(n, dtype=np.int32)
-    npart = len(leaves)
     bmin, bmax = np.full((npart, 3), np.inf), np.full((npart, 3), -np.inf)
     inner = [nd for nd in nodes if nd.cut is not None]
-    # stray points: beyond their part's 0.1..99.9 % box by more than a clutter cell
     boxes = None
     if p.isolation_m is not None:
-        margin = max(p.isolation_m, 3 * s)
+        margin = _stray_margin(p, s)
         boxes = [np.quantile(_thin(sub[nodes[k].idx]), [0.001, 0.999], axis=0) + [[-margin], [margin]]
                  if len(nodes[k].idx) else None for k in leaves]
     for a0 in range(0, n, _CHUNK):
@@ -459,7 +500,7 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
             lab[m & left] = nd.children[0]
             lab[m & ~left] = nd.children[1]
         lab = part_of[lab]
-        keep = _kept(c, None if lin is None else lin[a0:a0 + _CHUNK], dense, terrain, p)
+        keep = _kept(c, None if prof.lin is None else prof.lin[a0:a0 + _CHUNK], prof.dense, prof.terrain, p)
         lab[~keep] = -1
         for k in range(npart):
             m = lab == k
@@ -477,8 +518,16 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
                     bmin[k, j] = min(bmin[k, j], float(col.min()))
                     bmax[k, j] = max(bmax[k, j], float(col.max()))
         labels[a0:a0 + _CHUNK] = lab
-    counts = np.bincount(labels + 1, minlength=npart + 1)[1:]
+    return labels, bmin, bmax
 
+
+def _parts_table(sub: np.ndarray, tree: _CutTree, labels: np.ndarray, bmin: np.ndarray,
+                 bmax: np.ndarray) -> pd.DataFrame:
+    """One row per part (:data:`~heritage_survey.tables.PARTS` and the cut that made it);
+    a part whose points all turned out clutter at full resolution gets a zero box."""
+    nodes, leaves = tree.nodes, tree.leaves
+    npart = len(leaves)
+    counts = np.bincount(labels + 1, minlength=npart + 1)[1:]
     rows = []
     for k, nid in enumerate(leaves):
         nd = nodes[nid]
@@ -497,9 +546,18 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
     if empty_parts.any():  # only possible when a part's points all were clutter at full resolution
         parts.loc[empty_parts, ["x_min_m", "x_max_m", "y_min_m", "y_max_m", "z_min_m", "z_max_m"]] = 0.0
     validate(parts, PARTS, where="segmentation")
+    return parts
 
+
+def _cuts_table(cuts: list[dict]) -> pd.DataFrame:
+    """The cuts in the order found, one row each."""
     cut_cols = ["node", "axis", "position_m", "kind", "strength", "score", "jump_m", "slope_change_deg", "extent_change"]
-    cuts_df = pd.DataFrame(cuts, columns=cut_cols)
+    return pd.DataFrame(cuts, columns=cut_cols)
+
+
+def _profiles_table(profiles: list[pd.DataFrame]) -> pd.DataFrame:
+    """The profiles of every analysed node, with the extent across the cut axis, sorted by
+    node, axis and position."""
     prof_df = pd.concat(profiles, ignore_index=True) if profiles else pd.DataFrame()
     if len(prof_df):
         prof_df["extent_m"] = np.where(
@@ -509,9 +567,7 @@ def segment_points(xyz_local: Any, params: SegmentParams | None = None, **overri
         order = ["node", "axis", "position_m", "count", "radius_q95_m", "radius_median_m"] + \
             [f"{a}_{q}_m" for a in _AXES for q in ("q02", "q98")] + ["extent_m", "signal_m"]
         prof_df = prof_df[order].sort_values(["node", "axis", "position_m"], kind="stable").reset_index(drop=True)
-    labels.flags.writeable = False
-    _log.info("segmented %d points into %d parts with %d cuts (slice %.3g m)", n, npart, len(cuts), s)
-    return Segmentation(parts, labels, cuts_df, prof_df, p, s)
+    return prof_df
 
 
 def segment_structure(cloud: Any, frame: Any = None, *, params: SegmentParams | None = None,

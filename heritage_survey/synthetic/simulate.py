@@ -29,11 +29,12 @@ import logging
 import math
 import uuid
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
 
+from .._checks import fraction, integer, non_negative, positive
 from ..camera import CAMERAS, Camera
 from ..errors import ParameterError
 from ..frame import LocalFrame
@@ -140,12 +141,6 @@ def _gauss_markov(t_s: np.ndarray, sd: np.ndarray, tau_s: float | None, rng: np.
     return out
 
 
-def _check_fraction(name: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0.0 <= v < 1.0):
-        raise ParameterError(name, v, "a fraction in [0, 1)", where="simulate_flight")
-    return float(v)
-
-
 def simulate_flight(
     stations: pd.DataFrame,
     frame: LocalFrame,
@@ -214,15 +209,9 @@ def simulate_flight(
 
     Examples
     --------
-    >>> import numpy as np, pandas as pd
     >>> from heritage_survey.frame import LocalFrame
-    >>> th = np.linspace(0, 2 * np.pi, 8, endpoint=False)
-    >>> ring = pd.DataFrame({"shot_id": [f"A-L0-S{j:03d}-center" for j in range(8)],
-    ...     "waypoint_id": [f"A-L0-S{j:03d}" for j in range(8)], "surface_id": "A",
-    ...     "surface_kind": "cylinder", "line": 0, "station": np.arange(8), "shot": "center",
-    ...     "x_m": 27 * np.cos(th), "y_m": 27 * np.sin(th), "z_m": 30.0, "dir_x": -np.cos(th),
-    ...     "dir_y": -np.sin(th), "dir_z": 0.0, "pitch_deg": 0.0, "target_x_m": np.nan,
-    ...     "target_y_m": np.nan, "target_z_m": np.nan, "distance_m": np.nan, "gsd_m": np.nan})
+    >>> from heritage_survey.synthetic.stations import ring_stations
+    >>> ring = ring_stations(8, radius_m=27.0, z_m=30.0)
     >>> f = LocalFrame.from_enu(114.3024, 30.5446, 20.0)
     >>> im = simulate_flight(ring, f, miss_fraction=0.0, extra_fraction=0.0, seed=1)
     >>> im["image_name"].tolist()[:2], float(im["rtk_flag"].iloc[0]), round(float(im["rel_alt_m"].iloc[0]))
@@ -231,27 +220,135 @@ def simulate_flight(
     True
     """
     where = "simulate_flight"
+    args = _check_arguments(stations, frame, gnss=gnss, gimbal_sd_deg=gimbal_sd_deg, miss_fraction=miss_fraction,
+                            extra_fraction=extra_fraction, altitude_ref=altitude_ref, seed=seed, camera=camera,
+                            start_time=start_time, where=where)
+    clock = _takeoff_and_route(frame, takeoff, route, photo_interval_s, where=where)
+    rng = np.random.default_rng(args.seed)  # one stream, drawn phase by phase in this order
+    rows = _planned_rows(stations, frame, clock, battery_change_s)
+    events = _draw_events(rows, args.miss_fraction, args.extra_fraction, clock.photo_s, rng)
+    readings = _readings(events, rows, frame, clock, args, rng)
+    files = _file_names(events, args.t0, rng)
+    images = _images_table(events, readings, files, rows, args, model, rng)
+    log.info("simulated flight: %d images (%d planned photos, %d missed, %d extra)", events.m, events.n_planned,
+             events.n_miss, events.n_extra)
+    return images
+
+
+# ------------------------------------------------------------------------ the phases
+
+
+class _Arguments(NamedTuple):
+    """The checked arguments of :func:`simulate_flight` that are not about the take-off."""
+
+    err: GnssError
+    gimbal_sd_deg: float
+    miss_fraction: float
+    extra_fraction: float
+    altitude_ref: str
+    seed: int
+    camera: Camera
+    t0: pd.Timestamp
+
+
+class _Clock(NamedTuple):
+    """Where the flight starts and what times it: the local take-off point, the route's
+    speeds and times, the time per photo."""
+
+    takeoff_local: np.ndarray
+    route: RouteParams
+    photo_s: float
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """The planned rows in flight order, with their planned times."""
+
+    st: pd.DataFrame
+    xyz: np.ndarray
+    is_photo: np.ndarray
+    pitch: np.ndarray
+    sortie: np.ndarray
+    heading: np.ndarray
+    t_row: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Events:
+    """The shots taken, in time order: planned row (for a stray shot, the row its leg
+    starts from), time, kind (``shot``, ``duplicate``, ``stray``), true position and
+    planned gimbal pitch; and the counts for the log."""
+
+    row: np.ndarray
+    t: np.ndarray
+    kind: np.ndarray
+    true_xyz: np.ndarray
+    planned_pitch: np.ndarray
+    n_planned: int
+    n_miss: int
+    n_extra: int
+
+    @property
+    def m(self) -> int:
+        """Number of images."""
+        return len(self.t)
+
+
+@dataclass(frozen=True)
+class _Readings:
+    """What the aircraft records of each shot: position (WGS84), heights, gimbal and
+    flight attitude, stated RTK standard deviations."""
+
+    lon: np.ndarray
+    lat: np.ndarray
+    h_ellps: np.ndarray
+    abs_alt: np.ndarray
+    alt_ref: str
+    rel_alt: np.ndarray
+    gimbal_pitch: np.ndarray
+    gimbal_yaw: np.ndarray
+    flight_yaw: np.ndarray
+    rtk_std: np.ndarray  # (m, 3): lon, lat, height
+    sd_h: float
+
+
+class _Files(NamedTuple):
+    """Names, paths (and their duplicate-name notes), DateTimeOriginal and capture UUIDs."""
+
+    names: list[str]
+    paths: list[str]
+    errors: list[str]
+    times: Any
+    uuids: list[str]
+
+
+def _check_arguments(stations: pd.DataFrame, frame: Any, *, gnss: Any, gimbal_sd_deg: Any, miss_fraction: Any,
+                     extra_fraction: Any, altitude_ref: Any, seed: Any, camera: Camera | None, start_time: Any,
+                     where: str) -> _Arguments:
+    """The stations table, the frame and every argument but the take-off's, checked."""
     validate(stations, STATIONS, where=f"{where}(stations)")
     if not isinstance(frame, LocalFrame):
         raise ParameterError("frame", type(frame).__name__, "a LocalFrame", where=where)
     err = _gnss(gnss)
-    if isinstance(gimbal_sd_deg, bool) or not isinstance(gimbal_sd_deg, (int, float)) or not gimbal_sd_deg >= 0:
-        raise ParameterError("gimbal_sd_deg", gimbal_sd_deg, "a number >= 0", where=where)
-    miss_fraction = _check_fraction("miss_fraction", miss_fraction)
-    extra_fraction = _check_fraction("extra_fraction", extra_fraction)
+    gimbal = non_negative("gimbal_sd_deg", gimbal_sd_deg, where=where)
+    miss = fraction("miss_fraction", miss_fraction, where=where, high_open=True)
+    extra = fraction("extra_fraction", extra_fraction, where=where, high_open=True)
     if altitude_ref not in ("ellipsoid", "sea level"):
         raise ParameterError("altitude_ref", altitude_ref, "'ellipsoid' or 'sea level'", where=where)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ParameterError("seed", seed, "an integer", where=where)
-    camera = CAMERAS["p4rtk"] if camera is None else camera
+    seed_ = integer("seed", seed, where=where, low=0)
     try:
         t0 = pd.Timestamp(start_time)
     except (TypeError, ValueError):
         raise ParameterError("start_time", start_time, "a time pandas.Timestamp reads", where=where) from None
     if pd.isna(t0):
         raise ParameterError("start_time", start_time, "a time, not NaT", where=where)
+    return _Arguments(err, gimbal, miss, extra, altitude_ref, seed_,  # type: ignore[arg-type]
+                      CAMERAS["p4rtk"] if camera is None else camera, t0)
 
-    # take-off point, local
+
+def _takeoff_and_route(frame: LocalFrame, takeoff: Any, route: Any, photo_interval_s: Any, *, where: str) -> _Clock:
+    """The take-off point in the local frame (a Takeoff, local (x, y, z), the route's, or
+    the frame origin), the route (default ``RouteParams(takeoff)``) and the time per photo."""
     if isinstance(takeoff, Takeoff):
         takeoff_local = frame.from_wgs84(takeoff.lon, takeoff.lat, takeoff.h_ellps_m)[0]
     elif takeoff is not None:
@@ -266,28 +363,49 @@ def simulate_flight(
         route = RouteParams(takeoff_xyz_m=tuple(float(v) for v in takeoff_local))
     elif not isinstance(route, RouteParams):
         raise ParameterError("route", type(route).__name__, "a RouteParams or None", where=where)
-    photo_s = route.photo_s if photo_interval_s is None else photo_interval_s
-    if isinstance(photo_s, bool) or not isinstance(photo_s, (int, float)) or not photo_s > 0:
-        raise ParameterError("photo_interval_s", photo_interval_s, "a number of seconds > 0 or None", where=where)
+    positive("photo_interval_s", photo_interval_s, where=where, allow_none=True)
+    return _Clock(takeoff_local, route, route.photo_s if photo_interval_s is None else photo_interval_s)
 
-    rng = np.random.default_rng(seed)
+
+def _planned_rows(stations: pd.DataFrame, frame: LocalFrame, clock: _Clock, battery_change_s: float) -> _Rows:
+    """The stations in flight order (:func:`flight_order`), their positions, pitch, sortie
+    and heading (the table's ``heading_deg`` where complete, else from the view direction),
+    and the time of every row by the flight clock (:func:`flight_times`)."""
     st = stations.iloc[flight_order(stations)].reset_index(drop=True)
-    xyz = st[["x_m", "y_m", "z_m"]].to_numpy(dtype=float)
-    is_photo = (st["shot"] != "transit").to_numpy()
-    pitch = st["pitch_deg"].to_numpy(dtype=float)
-    sortie = st["sortie"].to_numpy() if "sortie" in st.columns else np.zeros(len(st), dtype=int)
     if "heading_deg" in st.columns and np.isfinite(st["heading_deg"].to_numpy(dtype=float)).all():
         heading = st["heading_deg"].to_numpy(dtype=float)
     else:
         heading = frame.heading_deg(st[["dir_x", "dir_y", "dir_z"]].to_numpy(dtype=float))
+    t_row = flight_times(st, clock.route, battery_change_s=battery_change_s, takeoff_xyz_m=clock.takeoff_local,
+                         photo_s=clock.photo_s)
+    return _Rows(
+        st=st,
+        xyz=st[["x_m", "y_m", "z_m"]].to_numpy(dtype=float),
+        is_photo=(st["shot"] != "transit").to_numpy(),
+        pitch=st["pitch_deg"].to_numpy(dtype=float),
+        sortie=st["sortie"].to_numpy() if "sortie" in st.columns else np.zeros(len(st), dtype=int),
+        heading=heading,
+        t_row=t_row,
+    )
 
-    # ---- times of every row, by the flight clock
-    n = len(st)
-    t_row = flight_times(st, route, battery_change_s=battery_change_s, takeoff_xyz_m=takeoff_local,
-                         photo_s=photo_s)
 
-    # ---- events: planned photos minus misses, plus extras
-    photo_rows = np.flatnonzero(is_photo)
+def _stray_legs(xyz: np.ndarray, sortie: np.ndarray) -> np.ndarray:
+    """The legs (index of their first row) a stray shot may fall on: moves within a sortie,
+    the long ones (transits, climbs, clear of the stations) where the flight has any."""
+    moves = np.flatnonzero(np.linalg.norm(np.diff(xyz, axis=0), axis=1) > 1e-3) if len(xyz) > 1 else np.zeros(0, int)
+    moves = moves[sortie[moves] == sortie[moves + 1]] if len(moves) else moves
+    if len(moves):
+        long_legs = moves[np.linalg.norm(xyz[moves + 1] - xyz[moves], axis=1) >= _STRAY_LEG_M]
+        moves = long_legs if len(long_legs) else moves
+    return moves
+
+
+def _draw_events(rows: _Rows, miss_fraction: float, extra_fraction: float, photo_s: float,
+                 rng: np.random.Generator) -> _Events:
+    """The planned photos less the missed ones, plus the extra shots (each a duplicate of a
+    flown shot or a stray shot on a leg, by a coin toss), sorted by time."""
+    xyz, pitch, t_row = rows.xyz, rows.pitch, rows.t_row
+    photo_rows = np.flatnonzero(rows.is_photo)
     n_miss = int(round(miss_fraction * len(photo_rows)))
     missed = np.sort(rng.choice(photo_rows, size=n_miss, replace=False)) if n_miss else np.zeros(0, int)
     flown = np.setdiff1d(photo_rows, missed)
@@ -298,11 +416,7 @@ def simulate_flight(
     ev_kind: list[str] = ["shot"] * len(flown)
     ev_xyz: list[np.ndarray] = [xyz[r] for r in flown]
     ev_pitch: list[float] = list(pitch[flown])
-    moves = np.flatnonzero(np.linalg.norm(np.diff(xyz, axis=0), axis=1) > 1e-3) if n > 1 else np.zeros(0, int)
-    moves = moves[sortie[moves] == sortie[moves + 1]] if len(moves) else moves
-    if len(moves):  # stray shots on long legs (transits, climbs), clear of the stations
-        long_legs = moves[np.linalg.norm(xyz[moves + 1] - xyz[moves], axis=1) >= _STRAY_LEG_M]
-        moves = long_legs if len(long_legs) else moves
+    moves = _stray_legs(xyz, rows.sortie)
     for dup in kinds_extra:
         if (dup or not len(moves)) and len(flown):
             r = int(rng.choice(flown))
@@ -320,53 +434,86 @@ def simulate_flight(
             ev_xyz.append(xyz[a] + f * (xyz[a + 1] - xyz[a]))
             ev_pitch.append(pitch[a])
     order = np.argsort(np.asarray(ev_t), kind="stable")
-    ev_row_a = np.asarray(ev_row, dtype=int)[order]
-    ev_t_a = np.asarray(ev_t)[order]
-    kind = np.asarray(ev_kind, dtype=object)[order]
-    true_xyz = np.asarray(ev_xyz, dtype=float).reshape(-1, 3)[order]
-    planned_pitch = np.asarray(ev_pitch, dtype=float)[order]
-    m = len(order)
+    return _Events(
+        row=np.asarray(ev_row, dtype=int)[order],
+        t=np.asarray(ev_t)[order],
+        kind=np.asarray(ev_kind, dtype=object)[order],
+        true_xyz=np.asarray(ev_xyz, dtype=float).reshape(-1, 3)[order],
+        planned_pitch=np.asarray(ev_pitch, dtype=float)[order],
+        n_planned=len(photo_rows),
+        n_miss=n_miss,
+        n_extra=n_extra,
+    )
 
-    # ---- receiver error (ENU), barometer, gimbal
+
+def _wrap_deg(a: np.ndarray) -> np.ndarray:
+    """Angles into [-180, 180)."""
+    return (a + 180.0) % 360.0 - 180.0
+
+
+def _readings(events: _Events, rows: _Rows, frame: LocalFrame, clock: _Clock, args: _Arguments,
+              rng: np.random.Generator) -> _Readings:
+    """The receiver error (ENU, Gauss-Markov), the barometer's drift, the gimbal and yaw
+    errors and the stated standard deviations, drawn in that order; the measured positions
+    and heights they give."""
+    err, m, true_xyz = args.err, events.m, events.true_xyz
     sd_h = err.horizontal_sd_m / math.sqrt(2.0)
-    e_enu = _gauss_markov(ev_t_a, np.array([sd_h, sd_h, err.vertical_sd_m]), err.time_constant_s, rng)
+    e_enu = _gauss_markov(events.t, np.array([sd_h, sd_h, err.vertical_sd_m]), err.time_constant_s, rng)
     if err.white_sd_m > 0:
         e_enu = e_enu + rng.standard_normal((m, 3)) * err.white_sd_m
-    baro = _gauss_markov(ev_t_a, np.array([err.baro_sd_m]), err.time_constant_s, rng)[:, 0]
+    baro = _gauss_markov(events.t, np.array([err.baro_sd_m]), err.time_constant_s, rng)[:, 0]
     meas_local = true_xyz + e_enu @ frame.rotation.T
     geo = frame.to_wgs84(meas_local) if m else pd.DataFrame({"lon": [], "lat": [], "h_ellps_m": []})
     true_geo = frame.to_wgs84(true_xyz) if m else geo
-    take_h = float(frame.to_wgs84(takeoff_local.reshape(1, 3))["h_ellps_m"].iloc[0])
-    gp = planned_pitch + rng.standard_normal(m) * gimbal_sd_deg
-    gp = np.clip(gp, camera.pitch_min_deg, camera.pitch_max_deg)
-    hdg = heading[ev_row_a] if m else np.zeros(0)
-    gy = hdg + rng.standard_normal(m) * gimbal_sd_deg
+    take_h = float(frame.to_wgs84(clock.takeoff_local.reshape(1, 3))["h_ellps_m"].iloc[0])
+    gp = events.planned_pitch + rng.standard_normal(m) * args.gimbal_sd_deg
+    gp = np.clip(gp, args.camera.pitch_min_deg, args.camera.pitch_max_deg)
+    hdg = rows.heading[events.row] if m else np.zeros(0)
+    gy = hdg + rng.standard_normal(m) * args.gimbal_sd_deg
     fy = hdg + rng.standard_normal(m) * 0.3
-    wrap = lambda a: (a + 180.0) % 360.0 - 180.0  # noqa: E731
     stated = rng.lognormal(0.0, 0.15, (m, 3)) * err.stated_sd_factor
     h = geo["h_ellps_m"].to_numpy()
-    if altitude_ref == "sea level":
+    if args.altitude_ref == "sea level":
         abs_alt = egm96_heights(geo["lon"].to_numpy(), geo["lat"].to_numpy(), h) if m else np.zeros(0)
         h_ellps, ref = np.full(m, np.nan), "above sea level"
     else:
         abs_alt, h_ellps, ref = h, h, "above ellipsoid"
+    return _Readings(
+        lon=geo["lon"].to_numpy(), lat=geo["lat"].to_numpy(), h_ellps=h_ellps, abs_alt=abs_alt, alt_ref=ref,
+        rel_alt=true_geo["h_ellps_m"].to_numpy() - take_h + baro,
+        gimbal_pitch=gp, gimbal_yaw=_wrap_deg(gy), flight_yaw=_wrap_deg(fy), rtk_std=stated, sd_h=sd_h,
+    )
 
-    # ---- names and paths, as the aircraft writes them and read_images reads them
+
+def _file_names(events: _Events, t0: pd.Timestamp, rng: np.random.Generator) -> _Files:
+    """Names and paths as the aircraft writes them (``DCIM/100MEDIA/DJI_0001.JPG``, a new
+    folder after 999 files) and :func:`~heritage_survey.io.exif.read_images` reads them,
+    whole-second times from ``t0``, and one random UUID per image."""
+    m = events.m
     folder = 100 + np.arange(m) // 999
     number = np.arange(m) % 999 + 1
     names = [f"DJI_{k:04d}.JPG" for k in number]
     paths = [f"DCIM/{f}MEDIA/{nm}" for f, nm in zip(folder, names)]
     names, errors = unique_image_names(names, paths)
-    times = (t0 + pd.to_timedelta(np.floor(ev_t_a), unit="s")).astype("datetime64[ns]")
+    times = (t0 + pd.to_timedelta(np.floor(events.t), unit="s")).astype("datetime64[ns]")
     uuids = [str(uuid.UUID(bytes=rng.bytes(16), version=4)) for _ in range(m)]
+    return _Files(names, paths, errors, times, uuids)
 
+
+def _images_table(events: _Events, readings: _Readings, files: _Files, rows: _Rows, args: _Arguments, model: str,
+                  rng: np.random.Generator) -> pd.DataFrame:
+    """The images table (:data:`~heritage_survey.tables.IMAGES` dtypes) with the truth
+    columns, sorted by path. The flight pitch and roll are drawn here, last of the stream."""
+    m, err, camera = events.m, args.err, args.camera
+    r = readings
+    stated, sd_h = r.rtk_std, r.sd_h
     cols: dict[str, Any] = {
-        "image_name": names, "path": paths, "time": times,
-        "lon": geo["lon"].to_numpy(), "lat": geo["lat"].to_numpy(), "h_ellps_m": h_ellps,
-        "abs_alt_m": abs_alt, "alt_ref": [ref] * m, "dji_abs_alt_m": abs_alt,
-        "rel_alt_m": true_geo["h_ellps_m"].to_numpy() - take_h + baro,
-        "gimbal_pitch_deg": gp, "gimbal_yaw_deg": wrap(gy), "gimbal_roll_deg": np.zeros(m),
-        "flight_yaw_deg": wrap(fy), "flight_pitch_deg": rng.standard_normal(m) * 0.5,
+        "image_name": files.names, "path": files.paths, "time": files.times,
+        "lon": r.lon, "lat": r.lat, "h_ellps_m": r.h_ellps,
+        "abs_alt_m": r.abs_alt, "alt_ref": [r.alt_ref] * m, "dji_abs_alt_m": r.abs_alt,
+        "rel_alt_m": r.rel_alt,
+        "gimbal_pitch_deg": r.gimbal_pitch, "gimbal_yaw_deg": r.gimbal_yaw, "gimbal_roll_deg": np.zeros(m),
+        "flight_yaw_deg": r.flight_yaw, "flight_pitch_deg": rng.standard_normal(m) * 0.5,
         "flight_roll_deg": rng.standard_normal(m) * 0.5,
         "rtk_flag": np.full(m, float(err.rtk_flag)),
         "rtk_std_lon_m": stated[:, 0] * max(sd_h, 1e-3), "rtk_std_lat_m": stated[:, 1] * max(sd_h, 1e-3),
@@ -374,13 +521,12 @@ def simulate_flight(
         "make": ["DJI"] * m, "model": [model] * m, "focal_mm": np.full(m, float(camera.focal_mm)),
         "focal_35mm": [24] * m, "width_px": [camera.image_width_px] * m, "height_px": [camera.image_height_px] * m,
         "body_serial": [""] * m, "camera_serial": ["SIM0C6310R"] * m, "drone_serial": ["SIM0P4RTK"] * m,
-        "capture_uuid": uuids, "band_name": [""] * m, "gps_source": ["exif"] * m, "error": errors,
+        "capture_uuid": files.uuids, "band_name": [""] * m, "gps_source": ["exif"] * m, "error": files.errors,
     }
     df = pd.DataFrame({k: pd.Series(v, dtype=IMAGES.dtypes[k]) if k != "time" else v for k, v in cols.items()})
-    shot_ids = st["shot_id"].to_numpy(dtype=object)
-    df["true_shot_id"] = np.where(kind == "shot", shot_ids[ev_row_a] if m else [], "").astype(object)
+    kind, true_xyz = events.kind, events.true_xyz
+    shot_ids = rows.st["shot_id"].to_numpy(dtype=object)
+    df["true_shot_id"] = np.where(kind == "shot", shot_ids[events.row] if m else [], "").astype(object)
     df["true_kind"] = kind
     df["true_x_m"], df["true_y_m"], df["true_z_m"] = true_xyz[:, 0], true_xyz[:, 1], true_xyz[:, 2]
-    log.info("simulated flight: %d images (%d planned photos, %d missed, %d extra)", m, len(photo_rows),
-             n_miss, n_extra)
     return df.sort_values("path", kind="stable").reset_index(drop=True)
