@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from heritage_survey.camera import CAMERAS, Camera, Footprint
@@ -52,6 +52,8 @@ def test_fov():
 
 @settings(deadline=None, max_examples=60)
 @given(d=st.floats(0.5, 500.0), key=st.sampled_from(sorted(CAMERAS)))
+@example(d=0.5, key="p4rtk")  # the ends of the range
+@example(d=500.0, key="p1_35mm")
 def test_gsd_distance_round_trip(d, key):
     cam = CAMERAS[key]
     assert cam.distance_for_gsd(cam.gsd_m(d)) == pytest.approx(d, rel=1e-12)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from heritage_survey.cloud import (
@@ -179,6 +179,9 @@ def test_ground_height_threshold() -> None:
 
 @settings(deadline=None, max_examples=10)
 @given(sx=st.floats(-0.2, 0.2), sy=st.floats(-0.2, 0.2), z0=st.floats(-50, 3000))
+@example(sx=0.2, sy=0.2, z0=3000.0)  # steepest diagonal slope drawn (0.28), highest ground
+@example(sx=-0.2, sy=-0.2, z0=-50.0)
+@example(sx=0.0, sy=0.0, z0=0.0)  # level
 def test_plane_terrain_is_all_ground(sx: float, sy: float, z0: float) -> None:
     g = np.mgrid[0:40:0.7, 0:40:0.7].reshape(2, -1).T
     pc = PointCloud(np.column_stack([g, z0 + sx * g[:, 0] + sy * g[:, 1]]) + UTM * [1, 1, 0], crs="EPSG:4547")

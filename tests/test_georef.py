@@ -3,55 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pyproj
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from heritage_survey.aircraft import AIRCRAFT, Aircraft, get_aircraft
+from heritage_survey.camera import CAMERAS
 from heritage_survey.errors import GeoidUnavailableError, ParameterError, TableError
 from heritage_survey.frame import LocalFrame
 from heritage_survey import georef
 from heritage_survey.georef import Takeoff, georeference, heights_for, waypoints_of
 
-LON0, LAT0, H0 = 114.3024, 30.5446, 60.0
-R_M = 27.0
-
-
-def frame() -> LocalFrame:
-    return LocalFrame.from_enu(LON0, LAT0, H0)
-
-
-def ring_stations(n: int = 12, *, radius_m: float = R_M, z_m: tuple[float, float] = (30.0, 42.0),
-                  tilt_deg: float = 19.8, surface: str = "A", sorties: int = 1) -> pd.DataFrame:
-    """n stations x 3 shots on a ring around the z axis, z rising from z_m[0] to z_m[1]."""
-    rows = []
-    zs = np.linspace(z_m[0], z_m[1], n)
-    for k in range(n):
-        a = 2 * np.pi * k / n
-        x, y, z = radius_m * np.cos(a), radius_m * np.sin(a), zs[k]
-        wid = f"{surface}-L0-S{k:03d}"
-        for shot, p in (("center", 0.0), ("up", tilt_deg), ("down", -tilt_deg)):
-            c, s = np.cos(np.radians(p)), np.sin(np.radians(p))
-            d = np.array([-np.cos(a) * c, -np.sin(a) * c, s])
-            rows.append(dict(
-                shot_id=f"{wid}-{shot}", waypoint_id=wid, surface_id=surface, surface_kind="cylinder",
-                line=0, station=k, shot=shot, x_m=x, y_m=y, z_m=z, dir_x=d[0], dir_y=d[1], dir_z=d[2],
-                pitch_deg=p, target_x_m=16.0 * np.cos(a), target_y_m=16.0 * np.sin(a),
-                target_z_m=z + 11.0 * np.tan(np.radians(p)), distance_m=11.0 / c, gsd_m=0.003,
-                sortie=int(k * sorties // n), order=len(rows),
-            ))
-    return pd.DataFrame(rows)
-
-
-def tower_obstacles(radius_m: float = 16.0, height_m: float = 60.0):
-    from heritage_survey.safety import Obstacles
-
-    a = np.linspace(0, 2 * np.pi, 180, endpoint=False)
-    z = np.arange(0.0, height_m, 1.0)
-    A, Z = np.meshgrid(a, z)
-    pts = np.column_stack([radius_m * np.cos(A).ravel(), radius_m * np.sin(A).ravel(), Z.ravel()])
-    return Obstacles.from_points(pts)
+from conftest import H0, LAT0, LON0, R_M, frame, ring_stations
 
 
 # ---------------------------------------------------------------------------- georeference
@@ -98,6 +61,8 @@ def test_georeference_rejects_bad_tables():
 
 @settings(deadline=None, max_examples=25)
 @given(st.floats(-170, 170), st.floats(-80, 80), st.floats(-50, 3000), st.floats(0, 359))
+@example(-170.0, 80.0, -50.0, 359.0)  # the ends of every range
+@example(170.0, -80.0, 3000.0, 0.0)
 def test_heading_property_points_at_target(lon, lat, h, yaw):
     f = LocalFrame.from_enu(lon, lat, h, yaw_deg=yaw)
     s = ring_stations(6)
@@ -188,7 +153,6 @@ def test_aircraft_presets():
 
 
 def test_aircraft_camera_keys_exist():
-    cams = pytest.importorskip("heritage_survey.camera").CAMERAS
     for a in AIRCRAFT.values():
         if a.camera is not None:
-            assert a.camera in cams, a.name
+            assert a.camera in CAMERAS, a.name

@@ -13,7 +13,7 @@ import numpy as np
 import open3d as o3d
 import pyproj
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from heritage_survey.cloud import Anchor, PointCloud
@@ -240,6 +240,8 @@ def test_feet_converted_with_vertical_unit(tmp_path: Path, code: str, xy, z_fact
     x=st.floats(1.5e6, 3.0e6),
     y=st.floats(3.0e5, 9.0e5),
 )
+@example(x=1.5e6, y=3.0e5)  # corners of the range
+@example(x=3.0e6, y=9.0e5)
 def test_crs_in_metres_keeps_positions(x: float, y: float) -> None:
     src = pyproj.CRS("EPSG:6880")
     dst = crs_in_metres(src)

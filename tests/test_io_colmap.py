@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pandas as pd
+import pycolmap
 import pytest
 
 from heritage_survey.errors import FileFormatError, FileReadError, TableError
@@ -76,7 +77,6 @@ def test_writer_refuses_names_colmap_cannot_read_and_leaves_the_old_file(tmp_pat
 
 def test_colmap_imports_the_file_we_write(tmp_path):
     """COLMAP's own reader (pycolmap ImportedPairGenerator) gets exactly our pairs."""
-    pycolmap = pytest.importorskip("pycolmap")
     imgs = _images(30)
     pairs = pairs_exhaustive(imgs).iloc[::3]
     f = write_pairs(pairs, tmp_path / "pairs.txt")

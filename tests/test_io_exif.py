@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
@@ -435,6 +435,10 @@ def test_truncated_jpeg(shared_data, tmp_path):
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(cut=st.integers(min_value=2, max_value=200_000))
+@example(cut=2)  # the start-of-image marker alone
+@example(cut=150_000)  # the longest plain prefix drawn
+@example(cut=150_001)  # all but the last two bytes
+@example(cut=200_000)  # all but the last 50 001 bytes
 def test_every_prefix_of_a_jpeg_is_reported(shared_data, tmp_path, cut):
     data = (shared_data / "images" / "dji_brighton_beach" / "DJI_0024.JPG").read_bytes()
     if cut > 150_000:  # the last 50 000 bytes, down to losing only the last one
@@ -447,6 +451,9 @@ def test_every_prefix_of_a_jpeg_is_reported(shared_data, tmp_path, cut):
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(edits=st.lists(st.tuples(st.integers(0, 60_000), st.integers(0, 255)), min_size=1, max_size=12))
+@example(edits=[(0, 0)])  # no start-of-image marker
+@example(edits=[(2, 0), (3, 0)])  # the APP1 marker gone
+@example(edits=[(60_000, 255)])  # the last byte the strategy edits
 def test_corrupted_headers_never_crash(shared_data, tmp_path, edits):
     data = bytearray((shared_data / "images" / "dji_brighton_beach" / "DJI_0018.JPG").read_bytes()[:70_000])
     for pos, val in edits:
@@ -464,6 +471,9 @@ def test_corrupted_headers_never_crash(shared_data, tmp_path, edits):
     blob=st.binary(max_size=400),
     prefix=st.sampled_from([b"", b"\xff\xd8", b"\xff\xd8\xff\xe1", b"II*\x00", b"MM\x00*"]),
 )
+@example(blob=b"", prefix=b"")  # an empty file
+@example(blob=b"", prefix=b"\xff\xd8\xff\xe1")  # a JPEG's first marker and nothing after
+@example(blob=b"\xff" * 400, prefix=b"MM\x00*")  # a TIFF header and the longest blob
 def test_random_bytes_never_crash(tmp_path_factory, blob, prefix):
     p = tmp_path_factory.mktemp("rnd") / "r.jpg"
     p.write_bytes(prefix + blob)

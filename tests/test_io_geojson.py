@@ -11,8 +11,7 @@ from heritage_survey.errors import TableError
 from heritage_survey.georef import georeference
 from heritage_survey.io.geojson import read_geojson, route_geojson, write_geojson
 
-from test_georef import LAT0, LON0, frame, ring_stations
-from test_io_wpml import _assert_close
+from conftest import LAT0, LON0, assert_georef_close, frame, ring_stations
 
 
 def test_round_trip_and_rfc7946(tmp_path):
@@ -26,7 +25,7 @@ def test_round_trip_and_rfc7946(tmp_path):
     t = read_geojson(pst)
     assert sorted(t.shot_id) == sorted(s.shot_id)
     m = g.set_index("shot_id").loc[t.shot_id]
-    _assert_close(t, m)
+    assert_georef_close(t, m)
     np.testing.assert_allclose(t.h_m, m.h_ellps_m, atol=0.01)
     r = json.loads(proute.read_text())
     assert [f["geometry"]["type"] for f in r["features"]] == ["LineString", "LineString"]

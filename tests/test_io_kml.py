@@ -11,8 +11,7 @@ from heritage_survey.errors import MissionLimitError, ParameterError, TableError
 from heritage_survey.georef import Takeoff, egm96_heights, find_geoid_grid, georeference
 from heritage_survey.io.kml import MIS_NAMESPACE, read_kml, write_kml
 
-from test_georef import LAT0, LON0, frame, ring_stations
-from test_io_wpml import _assert_close, kml_schema
+from conftest import LAT0, LON0, assert_georef_close, frame, kml_schema, ring_stations
 
 TO = Takeoff(LON0 + 0.0004, LAT0, 57.0)
 
@@ -54,7 +53,7 @@ def test_round_trip_relative(tmp_path):
     t = read_kml(p)
     assert sorted(t.shot_id) == sorted(s.shot_id)
     m = g.set_index("shot_id").loc[t.shot_id]
-    _assert_close(t, m)
+    assert_georef_close(t, m)
     np.testing.assert_allclose(t.altitude_m, m.h_ellps_m - TO.h_ellps_m, atol=0.01)
     np.testing.assert_allclose(t.h_ellps_m, m.h_ellps_m, atol=0.01)
 

@@ -10,8 +10,7 @@ from heritage_survey.errors import MissionLimitError, ParameterError, TableError
 from heritage_survey.georef import Takeoff, georeference
 from heritage_survey.io.litchi import LITCHI_HEADER, read_litchi, split_sizes, write_litchi
 
-from test_georef import LAT0, LON0, frame, ring_stations
-from test_io_wpml import _assert_close
+from conftest import LAT0, LON0, assert_georef_close, frame, ring_stations
 
 TO = Takeoff(LON0, LAT0 + 0.0003, 59.0)
 HEADER = ("latitude,longitude,altitude(m),heading(deg),curvesize(m),rotationdir,gimbalmode,gimbalpitchangle,"
@@ -46,7 +45,7 @@ def test_round_trip(tmp_path):
     photos = t[t.has_photo].reset_index(drop=True)
     assert len(photos) == len(s)  # every shot once, in flight order
     m = g.sort_values("order").reset_index(drop=True)
-    _assert_close(photos, m)
+    assert_georef_close(photos, m)
     np.testing.assert_allclose(photos.altitude_m, m.h_ellps_m - TO.h_ellps_m, atol=0.01)
 
 

@@ -13,7 +13,6 @@ from heritage_survey.errors import ParameterError
 from heritage_survey.frame import LocalFrame
 from heritage_survey.flown.join import MATCH_STATUSES, JoinParams, join_flown, plan_tolerances
 from heritage_survey.plan.route import RouteParams, route_plan
-from heritage_survey.plan.clock import flight_order, planned_times
 from heritage_survey.camera import CAMERAS
 from heritage_survey.plan import plan_cylinder
 from heritage_survey.synthetic import simulate_flight
@@ -150,7 +149,10 @@ def test_messy_input_is_reported_not_fatal(plan, rtk):
     assert checks.loc["times out of order", "count"] > 100
     assert "FC6310: 31" in checks.loc["cameras", "detail"]
     notes = res.images["match_note"]
-    assert notes.iloc[4].startswith("duplicate image name") or "duplicate image name" in notes.iloc[5]
+    # the rule (join._report_inputs, duplicated(keep=False)): every image sharing a name is
+    # noted, the first of the two as well as the second, and no other image is
+    dup_noted = notes.str.contains("duplicate image name").to_numpy()
+    assert np.flatnonzero(dup_noted).tolist() == [4, 5]
     assert notes.iloc[nan_rows].str.contains("no gimbal pitch").mean() > 0.8
     assert notes.iloc[:31].str.contains("not the flight's main camera").all()
     acc, wrong = _scores(rtk, res)  # positions decide with RTK, whatever the times say
@@ -235,24 +237,6 @@ def test_empty_images_and_bad_parameters(plan, rtk):
         JoinParams(position_tolerance_m=-1.0)
     with pytest.raises(ParameterError, match="params"):
         join_flown(plan, rtk, FRAME, params={"method": "position"})
-
-
-def test_planned_flight_times_are_the_simulated_clock(plan):
-    """The join's planned flight times follow the route's rules, as the simulator's clock
-    does: consecutive images of a sortie are apart by the planned time (whole seconds)."""
-    st = plan.iloc[flight_order(plan)].reset_index(drop=True)
-    t_plan, sortie = planned_times(st, RouteParams(takeoff_xyz_m=(40.0, 0.0, 0.0)))
-    photo = (st["shot"] != "transit").to_numpy()
-    assert t_plan[0] == 0.0 and np.all(np.diff(t_plan)[np.diff(sortie) == 0] >= 0)
-    assert set(sortie) == set(plan["sortie"])
-    im = simulate_flight(plan, FRAME, gnss="rtk", seed=3, miss_fraction=0.0, extra_fraction=0.0)
-    im = im.sort_values("time", kind="stable")
-    tp = pd.Series(t_plan[photo], index=st.loc[photo, "shot_id"])[im["true_shot_id"]].to_numpy()
-    sp = pd.Series(sortie[photo], index=st.loc[photo, "shot_id"])[im["true_shot_id"]].to_numpy()
-    dt = np.diff((im["time"] - im["time"].iloc[0]).dt.total_seconds().to_numpy())
-    same = np.diff(sp) == 0
-    assert np.abs(dt[same] - np.diff(tp)[same]).max() <= 1.0
-    assert dt[~same].min() > 300.0  # battery changes: the image gaps that re-anchor each sortie
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from heritage_survey.camera import CAMERAS, Camera
@@ -65,6 +65,8 @@ cones = st.fixed_dictionaries(
 
 @settings(deadline=None, max_examples=40)
 @given(p=cones)
+@example(p=dict(rb=3.0, hc=30.0, env=2.0, d=25.0, ds=4.0, shift=4.0, tilt_deg=25.0, cw=False))  # a spire
+@example(p=dict(rb=30.0, hc=1.0, env=0.0, d=4.0, ds=0.5, shift=0.5, tilt_deg=0.0, cw=True))  # a flat roof
 def test_cone_properties(p):
     t = math.radians(p["tilt_deg"])
     axis = np.array([math.sin(t), 0.0, math.cos(t)])

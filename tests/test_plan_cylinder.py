@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from heritage_survey.camera import CAMERAS, Camera
@@ -106,6 +106,8 @@ def _random_cylinder(p):
 
 @settings(deadline=None, max_examples=40)
 @given(p=rings)
+@example(p=dict(r=2.0, env=0.0, d=3.0, ds=6.0, so=0.0, z0=-5.0, span=2.0, tilt_deg=35.0, az_deg=-180.0, cw=False))
+@example(p=dict(r=40.0, env=3.0, d=30.0, ds=0.5, so=0.9, z0=20.0, span=40.0, tilt_deg=0.0, az_deg=180.0, cw=True))
 def test_ring_properties(p):
     cyl = _random_cylinder(p)
     cam = ANY_PITCH  # the gimbal range is tested apart

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from heritage_survey.camera import CAMERAS, Camera
@@ -100,6 +100,8 @@ plane_params = st.fixed_dictionaries(
 
 @settings(deadline=None, max_examples=40)
 @given(p=plane_params)
+@example(p=dict(w=2.0, h=2.0, az=-180.0, tilt=0.0, d=2.0, fo=0.0, so=0.0, conv=False))  # a small nadir patch
+@example(p=dict(w=60.0, h=40.0, az=180.0, tilt=89.0, d=30.0, fo=0.9, so=0.9, conv=True))  # a facade
 def test_plane_properties(p):
     a, t = math.radians(p["az"]), math.radians(p["tilt"])
     normal = np.array([math.sin(t) * math.cos(a), math.sin(t) * math.sin(a), math.cos(t)])

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from heritage_survey.errors import ParameterError, PlanningError, TableError
 from heritage_survey.plan.route import LEG_KINDS, Route, RouteParams, route_plan
@@ -280,6 +280,8 @@ def test_line_longer_than_a_battery_is_split_at_a_station():
 
 @settings(deadline=None, max_examples=15)
 @given(battery=st.floats(2.0, 30.0), n=st.integers(4, 30), seed=st.integers(0, 100))
+@example(battery=2.0, n=30, seed=0)  # the shortest battery and the longest rings: lines split
+@example(battery=30.0, n=4, seed=100)  # everything in one sortie
 def test_sorties_always_fit_and_keep_every_shot_once(battery, n, seed):
     rng = np.random.default_rng(seed)
     heights = np.sort(rng.uniform(30, 60, 3))

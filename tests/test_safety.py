@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from heritage_survey.errors import GeometryError, ParameterError, TableError, UnsafePlanError
 from heritage_survey.safety import (
@@ -133,6 +133,8 @@ def test_obstacles_do_not_modify_input_and_exact_distance():
 
 @settings(deadline=None, max_examples=40)
 @given(seed=st.integers(0, 10_000), voxel=st.floats(0.05, 3.0))
+@example(seed=0, voxel=0.05)  # the ends of the voxel range
+@example(seed=10_000, voxel=3.0)
 def test_voxel_thinning_is_conservative_within_its_margin(seed, voxel):
     rng = np.random.default_rng(seed)
     pts = rng.normal(0, 5, (300, 3))
@@ -154,6 +156,8 @@ def _segment_distance(pts, a, b):
 
 @settings(deadline=None, max_examples=40)
 @given(seed=st.integers(0, 10_000), step=st.floats(0.2, 2.0))
+@example(seed=0, step=0.2)  # the ends of the step range
+@example(seed=10_000, step=2.0)
 def test_legs_clearance_matches_brute_force(seed, step):
     rng = np.random.default_rng(seed)
     pts = rng.uniform(-10, 10, (200, 3))

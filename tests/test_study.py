@@ -76,6 +76,20 @@ def test_inputs_plans_are_the_study_ones():
     cone = STUDY_INPUTS.plan_cone()
     assert len(cyl) == 1020 and len(cone) == 150
     assert set(cyl.surface_id) == {"A"} and set(cone.surface_id) == {"B"}
-    assert isinstance(STUDY_INPUTS, StudyInputs)
+    # the study's inputs (Yellow Crane Tower): P4 RTK; body r = 16 m (half the 32 m maximum
+    # width), D = 11 m, chord 2 m, 64 % side overlap, rings from Hmin = 30 m to the cutting
+    # plane H = 46 m; roof cone r = 16 m, 5.5 m high on the cutting plane, GSD 3.2 mm,
+    # chord 1.5 m, tilt shift 3 m
+    assert dataclasses.asdict(STUDY_INPUTS) == {
+        "camera": "p4rtk",
+        "cylinder_radius_m": 16.0, "cylinder_distance_m": 11.0, "cylinder_baseline_m": 2.0,
+        "cylinder_z_min_m": 30.0, "cylinder_z_max_m": 46.0, "cylinder_side_overlap": 0.64,
+        "cone_base_radius_m": 16.0, "cone_height_m": 5.5, "cone_base_z_m": 46.0,
+        "cone_gsd_m": 0.0032, "cone_baseline_m": 1.5, "cone_tilt_shift_m": 3.0,
+    }
+    assert STUDY_INPUTS == StudyInputs()  # the defaults are the study's
+    assert STUDY_INPUTS.cone_base_z_m == STUDY_INPUTS.cylinder_z_max_m  # the roof sits on the cutting plane
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        STUDY_INPUTS.cylinder_radius_m = 20.0  # type: ignore[misc]
     pd.testing.assert_frame_equal(reproduce_case_study(), reproduce_case_study())
     assert np.isfinite(cyl[["x_m", "y_m", "z_m"]].to_numpy()).all()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from heritage_survey.cloud import PointCloud
@@ -93,6 +93,8 @@ def test_cylinder_geometry_helpers():
 
 @settings(deadline=None, max_examples=25)
 @given(seed=SEEDS, rb=st.floats(1.0, 30.0), half=st.floats(5.0, 70.0), tilt=TILTS, az=AZIMUTHS)
+@example(seed=0, rb=1.0, half=5.0, tilt=0.0, az=0.0)  # the sharpest cone drawn
+@example(seed=2**32 - 1, rb=30.0, half=70.0, tilt=10.0, az=360.0)  # the flattest, most tilted
 def test_cone_distance_is_exact_orthogonal_distance(seed, rb, half, tilt, az):
     """Against brute force: by symmetry the nearest surface point lies in the half-plane of the
     point and the axis; there, the smallest distance to a dense sampling of the generatrix ray."""
@@ -126,6 +128,8 @@ def test_cone_distance_is_exact_orthogonal_distance(seed, rb, half, tilt, az):
 
 @settings(deadline=None, max_examples=25)
 @given(seed=SEEDS, r=st.floats(3.0, 30.0), h=st.floats(3.0, 30.0), tilt=TILTS, az=AZIMUTHS, arc=ARCS)
+@example(seed=0, r=3.0, h=30.0, tilt=10.0, az=0.0, arc=180.0)  # slender, tilted, half seen
+@example(seed=1, r=30.0, h=3.0, tilt=0.0, az=360.0, arc=360.0)  # a wide low drum
 def test_cylinder_recovered_and_chosen(seed, r, h, tilt, az, arc):
     rng = np.random.default_rng(seed)
     xyz, axis = make_cylinder(rng, 2000, r, h, tilt, az, arc)
@@ -149,6 +153,8 @@ def test_cylinder_recovered_and_chosen(seed, r, h, tilt, az, arc):
 @settings(deadline=None, max_examples=25)
 @given(seed=SEEDS, rb=st.floats(3.0, 30.0), half=st.floats(5.0, 60.0), frac=st.floats(0.3, 0.9),
        tilt=TILTS, az=AZIMUTHS, arc=ARCS)
+@example(seed=0, rb=3.0, half=5.0, frac=0.9, tilt=10.0, az=0.0, arc=180.0)
+@example(seed=1, rb=30.0, half=60.0, frac=0.3, tilt=0.0, az=360.0, arc=360.0)
 def test_cone_recovered_and_chosen(seed, rb, half, frac, tilt, az, arc):
     rng = np.random.default_rng(seed)
     top = frac * rb / np.tan(np.radians(half))
@@ -170,6 +176,8 @@ def test_cone_recovered_and_chosen(seed, rb, half, frac, tilt, az, arc):
 @settings(deadline=None, max_examples=20)
 @given(seed=SEEDS, slope=st.sampled_from([90.0, 60.0, 30.0, 0.0]), az=AZIMUTHS,
        w=st.floats(5.0, 40.0), h=st.floats(3.0, 20.0))
+@example(seed=0, slope=90.0, az=0.0, w=5.0, h=3.0)  # the smallest facade
+@example(seed=1, slope=0.0, az=360.0, w=40.0, h=20.0)  # the largest terrace
 def test_plane_is_a_plane(seed, slope, az, w, h):
     """Facades (slope 90), roofs (60, 30) and a terrace (0): a plane, normal within 0.5 deg."""
     rng = np.random.default_rng(seed)

@@ -43,7 +43,7 @@ def test_twin_gives_body_and_roof_cut_at_the_roof_base(study_plan, twin):
     assert study_plan.frame.origin_wgs84.h_ellps_m == pytest.approx(twin.site.h_ellps_m, abs=0.3)
 
 
-def test_fit_table_shows_every_candidate_and_the_study_figures(study_plan):
+def test_fit_table_shows_every_candidate_and_the_study_figures(study_plan, twin):
     ft = study_plan.fits_table
     for part in ("A", "B"):
         rows = ft[ft["part"] == part]
@@ -62,11 +62,26 @@ def test_fit_table_shows_every_candidate_and_the_study_figures(study_plan):
     assert roof.kind == "cone" and is_roof(roof)
     assert roof.base_radius_m == pytest.approx(16.0, rel=0.10)
     assert roof.height_m == pytest.approx(5.5, rel=0.10)
-    # the tapering body: whichever kind wins has the smaller error, or the parsimony rule kept the simpler
-    body = study_plan.fits["A"]
+    # the tapering body is a frustum: the cone wins, by a clear margin over the cylinder (rms
+    # ~1.3 m against ~2.1 m on this cloud), cut far below its apex (a body, not a roof), its
+    # axis plumb, from the ground storey's 15 m half width (30 m corner to corner) at the foot
+    # to the top storey's 9 m (18 m) at the roof base, a taper of ~7.6 deg; the eaves
+    # stand ~4.2 m proud of that surface
+    assert study_plan.fits["A"].kind == "cone"
     chosen = ft[(ft.part == "A") & ft.chosen].iloc[0]
-    others = ft[(ft.part == "A") & ~ft.chosen & (ft.kind != "plane")]
-    assert (chosen["rms_m"] <= others["rms_m"]).all() or body.kind == "cylinder"
+    cyl = ft[(ft.part == "A") & (ft.kind == "cylinder")].iloc[0]
+    assert chosen["kind"] == "cone" and chosen["rms_m"] < 0.8 * cyl["rms_m"]
+    assert chosen["rms_m"] == pytest.approx(1.3, abs=0.3)
+    body = study_plan.fits["A"].best
+    assert not is_roof(body) and body.top_m < 0.5 * body.height_m
+    assert body.axis[2] > np.cos(np.radians(1.0))
+    facts = twin.facts.set_index("fact")["model"]
+    assert body.base_radius_m == pytest.approx(facts["ground_storey_width"] / 2, abs=0.75)
+    assert float(body.radius_at(body.top_m)) == pytest.approx(facts["top_storey_width"] / 2, abs=0.75)
+    assert float(body.base_center[2]) == pytest.approx(a["z_min_m"], abs=0.5)  # the part's foot
+    assert float(body.base_center[2]) + body.top_m == pytest.approx(a["z_max_m"], abs=1.5)  # up to the cut
+    assert body.half_angle_deg == pytest.approx(7.6, abs=1.0)
+    assert body.envelope_m == pytest.approx(4.2, abs=0.75)
 
 
 def test_default_and_study_plans_are_clean_and_linked_by_transits(study_plan, default_plan):

@@ -8,7 +8,7 @@ import numpy as np
 import open3d as o3d
 import pyproj
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from heritage_survey.errors import CRSError, GeometryError, ParameterError
@@ -82,6 +82,11 @@ def test_facts_follow_the_geometry_not_constants():
     proj=st.floats(1.0, 3.0),
     az=st.floats(-180.0, 180.0),
 )
+# hypothesis found it (commit 3a4c5f9): the smallest roof drawn, top eave radius 10 / 2 + 1 = 6 m,
+# apex rise 6 tan 19 deg = 2.07 m, refused a roof rise of 2.0 m (above 0.95 x 2.07 = 1.96)
+@example(ground=20.0, taper=0.5, h=8.0, n=2, proj=1.0, az=0.0)
+@example(ground=40.0, taper=1.0, h=14.0, n=6, proj=3.0, az=-180.0)  # the largest tower drawn
+@example(ground=20.0, taper=1.0, h=8.0, n=1, proj=1.0, az=180.0)  # one storey: top width = ground width
 def test_height_and_width_follow_params(ground, taper, h, n, proj, az):
     p = TowerParams(ground_width_m=ground, top_width_m=ground * taper, storey_heights_m=(h,) * n,
                     eave_projection_m=(proj,) * n, plan_azimuth_deg=az, roof_rise_m=1.0)  # below the smallest apex rise drawn here (~2.07 m)
