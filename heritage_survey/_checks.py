@@ -156,6 +156,10 @@ def as_points(xyz: Any, name: str = "xyz", *, where: str | None = None, cloud_ok
         a = a.reshape(1, 3)
     if a.ndim != 2 or a.shape[1] != 3:
         raise ParameterError(name, f"array of shape {a.shape}", "an (N, 3) array", where=where)
+    if all(np.isfinite(a[i:i + _CHUNK]).all() for i in range(0, len(a), _CHUNK)):  # the usual case, fast
+        if len(a) < min_points:
+            raise GeometryError(f"{name} has {len(a)} points; at least {min_points} are needed")
+        return a
     bad_rows: list[int] = []
     n_bad = 0
     for i in range(0, len(a), _CHUNK):
