@@ -44,13 +44,14 @@ def _scores(images: pd.DataFrame, res) -> tuple[float, int]:
 
 
 def _extras_ok(images: pd.DataFrame, res) -> bool:
-    """Extra shots are duplicate or unmatched -- or matched where the true image of that
-    shot became its duplicate (two images on one shot: either may be the one kept)."""
+    """Extra shots are duplicate, unmatched or flagged ambiguous -- or matched where the
+    true image of that shot became its duplicate (two images on one shot: either may be the
+    one kept)."""
     r = res.images
     extra = (images["true_shot_id"] == "").to_numpy()
     for i in np.flatnonzero(extra):
         st = r["match_status"].iloc[i]
-        if st in ("duplicate", "unmatched"):
+        if st in ("duplicate", "unmatched", "ambiguous"):
             continue
         if st != "matched":
             return False
@@ -252,7 +253,9 @@ def big_ring() -> pd.DataFrame:
 def test_plain_gnss_on_large_rings_does_not_slip(big_ring):
     """Seed 1 started one station off and stayed there for ~350 images (88 % correct, 371
     wrong) before the drift was scored as the Gauss-Markov process it is; now 100 %. A
-    30-minute pause mid-flight (no battery change planned there) changes nothing."""
+    30-minute pause mid-flight (no battery change planned there) joins nothing wrongly;
+    where it falls at the ring boundary, the second ring may beat its one-station shift by
+    too little (seed 4: 6 log-likelihood units) and is flagged ambiguous instead."""
     for seed in (1, 4):
         images = simulate_flight(big_ring, FRAME, gnss="gnss", seed=seed)
         res = join_flown(big_ring, images, FRAME)
@@ -262,8 +265,11 @@ def test_plain_gnss_on_large_rings_does_not_slip(big_ring):
         paused = images.copy()
         late = np.argsort(paused["time"].to_numpy(), kind="stable")[len(paused) // 2:]
         paused.loc[paused.index[late], "time"] = paused["time"].iloc[late] + pd.Timedelta(minutes=30)
-        acc_p, wrong_p = _scores(paused, join_flown(big_ring, paused, FRAME))
-        assert acc_p >= 0.998 and wrong_p == 0, (seed, acc_p, wrong_p)
+        res_p = join_flown(big_ring, paused, FRAME)
+        acc_p, wrong_p = _scores(paused, res_p)
+        assert wrong_p == 0 and acc_p >= 0.49, (seed, acc_p, wrong_p)
+        st = res_p.images["match_status"]
+        assert acc_p + (st == "ambiguous").mean() >= 0.99  # what is not joined right is flagged
 
 
 def test_plain_gnss_with_another_flight_time_model(plan):

@@ -13,25 +13,31 @@ planned shot of the stations table. Two methods, chosen per flight (``JoinParams
     the image ``ambiguous``; two images on one shot leave the closer one ``matched`` and
     the other ``duplicate``. An image with no waypoint within tolerance is ``unmatched``.
 ``sequence``
-    For plain GNSS (a metre or two of error against a 2 m station spacing), where a
-    position alone cannot say which station an image shows. The images in time order are
-    aligned to the planned shots in flight order by a beam-searched dynamic programme
-    that allows gaps (missed shots, extra shots) and scores each step by the pitch, the
-    position, -- because receiver error drifts slowly -- the displacement since the
-    previous matched image against the planned displacement and, where the images have
-    times, the time since that image against the planned flight time between the two
-    shots (the route's flight-time rules, :class:`~heritage_survey.plan.route.RouteParams`;
-    scale and spread are estimated from the images, a pause costs at most ``time_cap``, a
-    battery change -- an image gap over ``gap_s`` where the plan changes sortie -- costs
-    nothing, so each sortie re-anchors on its own first shots). The flown-minus-planned
-    offsets are scored as the Gauss-Markov process the drift is (each against the
-    previous one, decayed), never as independent errors: on long, nearly straight rings
-    that over-counting let a drift of about one spacing slip the alignment by a station.
-    Then the drift size and the time model are estimated from that alignment and it is
-    run again; the smoothly varying offset (running median) gives the residuals
-    (``match_resid_m``) and decides which extra images are duplicates. Without times
-    the second run is on the offset-corrected positions, and the drift model counts
-    images (file order) instead of seconds.
+    For plain GNSS (a metre or two of drifting error against a 2 m station spacing),
+    where a position alone cannot say which station an image shows. The images in time
+    order are cut into segments at the battery changes (image gaps over ``gap_s``) and
+    each segment is aligned on its own to the planned shots in flight order, so an error
+    cannot cascade through the job: a hidden Markov model (:mod:`~heritage_survey.flown.hmm`)
+    whose states are "image i is planned shot j" and "image i is an extra", solved by
+    forward-backward. A step scores the pitch, the change of the flown-minus-planned
+    offset as a drifting receiver error with a heavy tail for its steps (horizontal and
+    vertical apart), the time between the images against the planned flight time
+    between the shots (:func:`heritage_survey.plan.clock.planned_times`, scaled, with
+    missed shots read both as taking their time and as taking none, and a broad tail for
+    pauses), and the change of relative altitude against the planned change of height.
+    A segment may start anywhere in the plan (sorties flown out of order, a ring flown
+    again), skip shots, jump forward, or step into another sortie (the last waypoint
+    flown after a battery change). A constant offset of the whole flight (a wrong
+    take-off height, a base station on the wrong point) is estimated first
+    (:mod:`~heritage_survey.flown.bias`) and removed from every pass; then the receiver
+    and time models are refitted on the sure matches and the segments aligned again.
+    Every image gets the posterior probability of its match (``match_confidence``); below
+    ``min_confidence`` it is ``ambiguous`` and ``match_note`` lists its candidates with
+    their probabilities. Two images in a row on one waypoint share the posterior of its
+    shot: the likelier is matched, the other is its ``duplicate``. Images the alignment
+    leaves out are duplicates of a neighbour, or -- where exactly one missing shot fits
+    them once the offset is removed -- that shot flown out of order (``matched``, noted);
+    a shot matched again in a later segment makes that image a ``reflight``.
 
 ``auto`` (the default) uses ``position`` when the images' median distance to their
 nearest waypoint is under ``position_grade`` times the tolerance, else ``sequence``.
@@ -43,9 +49,10 @@ given -- ``takeoff_h_ellps_m + rel_alt_m``. Sea-level altitudes are used only wi
 ``use_egm96=True`` (through the geoid grid). Column ``height_source`` says which height
 each image used; a flight mixing them is reported (and logged as a warning).
 
-Nothing is ever matched silently wrong: images from another site come back
-``unmatched``; duplicate names, times out of order, missing pitch and mixed cameras are
-noted per image (``match_note``), counted in ``JoinResult.checks`` and never raise.
+Doubt is flagged, never hidden: a match below ``min_confidence`` is ``ambiguous`` with
+its candidates listed; images from another site come back ``unmatched``; duplicate
+names, times out of order, missing pitch and mixed cameras are noted per image
+(``match_note``), counted in ``JoinResult.checks`` and never raise.
 """
 
 from __future__ import annotations
@@ -58,7 +65,9 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from .sequence import _col, _match_sequence, _resolve_duplicates, _sequence_order, _stats
+from .bias import offset_candidates
+from .sequence import (_col, _match_sequence, _plan_arrays, _resolve_duplicates, _sequence_order, _stats,
+                       _white_noise)
 from .._checks import integer, number, positive, require
 from ..errors import ParameterError, TableError
 from ..frame import LocalFrame
@@ -71,7 +80,7 @@ __all__ = ["JoinParams", "JoinResult", "join_flown", "MATCH_STATUSES", "plan_tol
 log = logging.getLogger(__name__)
 
 #: Values of ``match_status``.
-MATCH_STATUSES = ("matched", "ambiguous", "unmatched", "duplicate")
+MATCH_STATUSES = ("matched", "ambiguous", "unmatched", "duplicate", "reflight")
 _IMAGES_ANY = TableSchema(IMAGES.name, IMAGES.columns, unique=())  # duplicate names are reported, not refused
 _SINGLE_SHOT_PITCH_TOL_DEG = 15.0
 
@@ -126,6 +135,18 @@ class JoinParams:
         sortie change costs nothing there).
     time_cap
         Sequence method: most a single step's time misfit costs (pauses, wind).
+    min_confidence
+        A match whose posterior probability (sequence) or likelihood share among the
+        waypoints within tolerance (position) is below this is ``ambiguous``, with its
+        candidates in ``match_note``.
+    alias_margin
+        Sequence method: a segment whose alignment beats the same path shifted along its
+        line (one to three stations) or onto the next line by fewer log-likelihood units
+        than this is in doubt: its matches are ``ambiguous``.
+    offset_margin
+        A constant offset of the whole flight (a wrong take-off height, a base station on
+        the wrong point) is removed when it explains the flight better than none by this
+        many log-likelihood units.
     """
 
     method: Literal["auto", "position", "sequence"] = "auto"
@@ -149,6 +170,9 @@ class JoinParams:
     route: RouteParams | None = None
     gap_s: float = 60.0
     time_cap: float = 100.0
+    min_confidence: float = 0.999
+    offset_margin: float = 10.0
+    alias_margin: float = 10.0
 
     def __post_init__(self) -> None:
         w = "JoinParams"
@@ -165,7 +189,9 @@ class JoinParams:
         number("takeoff_h_ellps_m", self.takeoff_h_ellps_m, allow_none=True, where=w)
         for name in ("position_grade", "gnss_sd_m", "drift_time_s", "max_offset_m", "gap_s", "time_cap"):
             positive(name, getattr(self, name), where=w)
-        for name in ("miss_rate", "extra_rate", "ambiguity_fraction"):
+        positive("offset_margin", self.offset_margin, where=w)
+        positive("alias_margin", self.alias_margin, where=w)
+        for name in ("miss_rate", "extra_rate", "ambiguity_fraction", "min_confidence"):
             number(name, getattr(self, name), low=0.0, high=1.0, low_open=True, high_open=True, where=w)
         for name, lo in (("max_skip", 0), ("beam", 1), ("smooth_window", 1)):
             integer(name, getattr(self, name), low=lo, where=w)
@@ -182,13 +208,17 @@ class JoinResult:
         the image could not be placed), ``height_source``, ``shot_id``, ``waypoint_id``,
         ``surface_id`` (``""`` where none), ``match_dist_m`` (3D flown-to-planned),
         ``match_dh_m``, ``match_dz_m`` (horizontal, vertical signed), ``match_dpitch_deg``,
-        ``match_resid_m`` (sequence: distance after removing the estimated offset),
-        ``match_status`` (one of :data:`MATCH_STATUSES`), ``match_method`` (``position`` /
+        ``match_resid_m`` (distance after removing the estimated offset),
+        ``match_confidence`` (the match's posterior probability, sequence; the nearest
+        waypoint's likelihood share, position),
+        ``match_status`` (one of :data:`MATCH_STATUSES`: ``reflight`` is a shot flown again
+        in a later sortie, kept beside the first), ``match_method`` (``position`` /
         ``sequence`` / ``""`` for images that could not be placed) and ``match_note``.
     summary
         One row per surface, then ``(none)`` (images assigned to no surface) and ``all``:
-        ``planned``, ``flown`` (images joined to a shot of it, duplicates included),
-        ``matched``, ``missing``, ``ambiguous``, ``duplicate``, ``unmatched``, ``no_pitch``,
+        ``planned``, ``flown`` (images joined to a shot of it, duplicates and re-flights
+        included), ``matched``, ``missing``, ``ambiguous``, ``duplicate``, ``reflight``,
+        ``unmatched``, ``no_pitch``,
         and deviation statistics of the matched images: ``dev_{3d,h,v}_{mean,median,p95,max}_m``.
     missing
         The planned photo shots no image was matched to (stations rows).
@@ -333,6 +363,44 @@ def _place(images: pd.DataFrame, frame: LocalFrame, params: JoinParams) -> tuple
     return xyz, src
 
 
+def _takeoff_heights(images: pd.DataFrame, frame: LocalFrame, params: JoinParams, rel: np.ndarray) -> np.ndarray | None:
+    """Local z of every image from the take-off height and its relative altitude (NaN where
+    either is missing), or None without a take-off height."""
+    if params.takeoff_h_ellps_m is None:
+        return None
+    lon = _col(images, "lon", np.nan).to_numpy(dtype=float, na_value=np.nan)
+    lat = _col(images, "lat", np.nan).to_numpy(dtype=float, na_value=np.nan)
+    ok = np.isfinite(lon) & np.isfinite(lat) & np.isfinite(rel) & (np.abs(lat) <= 90) & (np.abs(lon) <= 180)
+    z = np.full(len(images), np.nan)
+    if ok.any():
+        z[ok] = frame.from_wgs84(lon[ok], lat[ok], params.takeoff_h_ellps_m + rel[ok])[:, 2]
+    return z
+
+
+# --------------------------------------------------------------------------- constant offsets
+def _without_constant_offset(p: np.ndarray, pitch: np.ndarray, order: np.ndarray, plan: _Plan, params: JoinParams,
+                             checks: list) -> np.ndarray:
+    """Positions without a constant offset of the whole flight, where the positions are
+    precise (RTK horizontally, barometric heights) and an offset explains the flight
+    better than none: a wrong take-off height under relative altitudes, a base station
+    set up on the wrong point. Drifting positions are left to the sequence method."""
+    tol = float(np.median(plan.wp_tol_m))
+    wh, wv = _white_noise(p[order], tol)
+    if max(wh, wv) > 0.25 * tol:
+        return p
+    pa = _plan_arrays(plan)
+    cands = offset_candidates(p, pitch, pa, sd_h=max(3 * wh, 0.1), sd_v=max(3 * wv, 0.1))
+    zero = next(c for c in cands if not np.any(c.offset_m))
+    best = cands[0]
+    if not np.any(best.offset_m) or best.score - zero.score <= params.offset_margin:
+        return p
+    b = best.offset_m
+    checks.append(("constant offset", len(p), f"flown minus planned (local x, y, z) {b[0]:+.2f}, {b[1]:+.2f}, "
+                   f"{b[2]:+.2f} m removed (log-likelihood +{best.score - zero.score:.0f} over none)"))
+    log.info("join: a constant offset of %.2f m removed from the flight", float(np.linalg.norm(b)))
+    return p - b
+
+
 # --------------------------------------------------------------------------- position method
 def _match_position(p: np.ndarray, pitch: np.ndarray, plan: _Plan, params: JoinParams, out: dict) -> None:
     n = len(p)
@@ -363,6 +431,13 @@ def _match_position(p: np.ndarray, pitch: np.ndarray, plan: _Plan, params: JoinP
     d2 = d_masked[rows, second]
     gap = np.where(ncand >= 2, d2, np.inf) - np.where(ncand >= 1, d1, 0.0)
     amb = (ncand >= 2) & (gap < params.ambiguity_fraction * plan.wp_tol_m[w1])
+    # confidence: the nearest waypoint's share of the likelihood among those within tolerance
+    sig = plan.wp_tol_m[ic] / 3.0
+    lik = np.where(cand, np.exp(-0.5 * (np.where(cand, d, 0.0) / sig) ** 2), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        conf = np.where(ncand >= 1, lik[rows, first] / lik.sum(axis=1), 0.0)
+    amb |= (ncand >= 2) & (conf < params.min_confidence)
+    out["confidence"] = np.where(valid, conf, 0.0)
     ok = (ncand >= 1) & ~amb
     # within the waypoint: the nearest planned pitch
     dps = dp[rows, first]  # (n, K)
@@ -463,25 +538,30 @@ def join_flown(
     out: dict[str, Any] = {
         "shot": np.full(n, -1, np.int64), "wp": np.full(n, -1, np.int64), "rank": rank,
         "status": np.full(n, "unmatched", dtype=object), "method": np.full(n, "", dtype=object),
-        "note": [[] for _ in range(n)], "p_corr": None,
+        "note": [[] for _ in range(n)], "p_corr": None, "confidence": np.zeros(n),
     }
     placed = np.isfinite(p).all(axis=1)
     for i in np.flatnonzero(~placed):
         out["note"][i].append("no usable position (longitude, latitude and a height reference)")
+    p_pos = _without_constant_offset(p, pitch, order, plan, params, checks) if n else p
     method = params.method
     if method == "auto":
         grade = np.inf
         if placed.any():
-            d, w = plan.tree.query(p[placed], k=1)
+            d, w = plan.tree.query(p_pos[placed], k=1)
             grade = float(np.median(d / plan.wp_tol_m[w]))
         method = "position" if grade <= params.position_grade else "sequence"
         checks.append(("method", n, f"{method} (median nearest-waypoint distance = {grade:.3g} x tolerance)"))
     else:
         checks.append(("method", n, f"{method} (as asked)"))
     if n and method == "position":
-        _match_position(p, pitch, plan, params, out)
+        _match_position(p_pos, pitch, plan, params, out)
+        out["p_corr"] = p_pos if p_pos is not p else None
     elif n:
-        _match_sequence(p, pitch, ts, order, plan, params, out, checks)
+        rel = _col(images, "rel_alt_m", np.nan).to_numpy(dtype=float, na_value=np.nan)
+        route = params.route or RouteParams(takeoff_xyz_m=(0.0, 0.0, 0.0))
+        _match_sequence(p, pitch, ts, order, plan, params, out, checks, rel=rel, photo_s=route.photo_s,
+                        z_takeoff=_takeoff_heights(images, frame, params, rel))
     # distances to the assigned shot
     sh = out["shot"]
     has = sh >= 0
@@ -514,6 +594,8 @@ def join_flown(
     res["match_dz_m"] = enu[:, 2]
     res["match_dpitch_deg"] = np.where(has, pitch - plan.pitch[np.maximum(sh, 0)], np.nan)
     res["match_resid_m"] = resid
+    res["match_confidence"] = np.where(np.isin(out["status"], ("matched", "duplicate", "reflight")), out["confidence"],
+                                       np.where(out["status"] == "ambiguous", out["confidence"], np.nan))
     res["match_status"] = out["status"]
     res["match_method"] = out["method"]
     res["match_note"] = ["; ".join(x) for x in out["note"]]
@@ -573,9 +655,10 @@ def _summary(res: pd.DataFrame, plan: _Plan, missing: pd.DataFrame) -> pd.DataFr
             miss = int((missing["surface_id"].astype(str) == sid).sum())
         m = on & (st == "matched").to_numpy()
         row = dict(surface_id=sid, planned=planned,
-                   flown=int((on & st.isin(("matched", "duplicate")).to_numpy()).sum()),
+                   flown=int((on & st.isin(("matched", "duplicate", "reflight")).to_numpy()).sum()),
                    matched=int(m.sum()), missing=miss, ambiguous=int((on & (st == "ambiguous").to_numpy()).sum()),
                    duplicate=int((on & (st == "duplicate").to_numpy()).sum()),
+                   reflight=int((on & (st == "reflight").to_numpy()).sum()),
                    unmatched=int((on & (st == "unmatched").to_numpy()).sum()),
                    no_pitch=int((on & res["gimbal_pitch_deg"].isna().to_numpy()).sum()))
         row.update(_stats("dev_3d", res["match_dist_m"].to_numpy()[m]))

@@ -13,13 +13,17 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 from scipy.ndimage import median_filter
 from scipy.spatial import cKDTree
+
+from .bias import offset_candidates
+from .aliases import SHIFTS, Lattice
+from .hmm import Clock, Costs, Noise, PlanArrays, align_segment, path_log_likelihood
 
 
 if TYPE_CHECKING:
@@ -52,171 +56,97 @@ def _sequence_order(images: pd.DataFrame, checks: list[tuple[str, int, str]]) ->
         checks.append(("missing time", missing, "images without DateTimeOriginal"))
     if missing > n / 2:
         return by_path, ts
+    # the camera's file counter is the order of the shots; a camera clock that jitters by
+    # a second or two swaps neighbours in time order, so the file order is kept unless the
+    # times contradict it by more than a few seconds (files renamed, cards merged)
+    big_back = int((tp[1:][ok] < tp[:-1][ok] - 5.0).sum())
+    if big_back <= 0.01 * n:
+        return by_path, ts
+    checks.append(("sequence by time", big_back, "the file names are not in time order: the sequence follows "
+                   "the times"))
     key = np.where(np.isfinite(ts), ts, np.inf)
     return np.lexsort((images["image_name"].astype(str).to_numpy(), path, key)), ts
 
 
-@dataclass(frozen=True)
-class _TimeModel:
-    """Image time differences against planned flight times: dt ~ scale * dT, with sd
-    sqrt(sd0_s^2 + (rel * dT)^2); the cost of one step is capped at ``cap``."""
-
-    scale: float
-    sd0_s: float
-    rel: float
-    cap: float
-    gap_s: float
-
-
-def _time_cost(tm: _TimeModel, t: np.ndarray, i: int, jj: np.ndarray, jp: np.ndarray, kp: np.ndarray,
-               plan: _Plan) -> np.ndarray:
-    """Time cost of the steps (image kp, shot jp) -> (image i, shot jj); 0 where undefined."""
-    c = np.zeros(jj.shape)
-    on = (jp >= 0) & (kp >= 0)
-    if not on.any() or not math.isfinite(t[i]):
-        return c
-    jo, po, ko = jj[on], jp[on], kp[on]
-    dt = t[i] - t[ko]
-    same = plan.sortie[jo] == plan.sortie[po]
-    dT = plan.t_plan[jo] - plan.t_plan[po]
-    var = tm.sd0_s ** 2 + (tm.rel * dT) ** 2
-    r = dt - tm.scale * dT
-    ct = np.where(same, 0.5 * r * r / var + 0.5 * np.log(var / tm.sd0_s ** 2), np.where(dt > tm.gap_s, 0.0, tm.cap))
-    # late (a pause, wind) is capped; early (faster than the plan can be flown) barely
-    ct = np.where(np.isfinite(dt), np.minimum(ct, np.where(r > 0, tm.cap, 10.0 * tm.cap)), 0.0)
-    c[on] = ct
-    return c
+# --------------------------------------------------------------------------- segments
+def _segments(ts: np.ndarray, gap_s: float) -> list[np.ndarray]:
+    """Runs of images (sequence order) between time gaps over ``gap_s``: battery changes
+    (and long pauses), each aligned on its own so an error cannot cascade."""
+    n = len(ts)
+    if not n:
+        return []
+    d = np.diff(ts)
+    cut = np.flatnonzero(np.isfinite(d) & (d > gap_s)) + 1
+    return [np.arange(a, b) for a, b in zip(np.r_[0, cut], np.r_[cut, n])]
 
 
-def _align(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, plan: _Plan, params: JoinParams,
-           sd_a: float, sd_d: float, gate_m: float, rel_sd: float, tm: _TimeModel | None,
-           markov: bool = False) -> np.ndarray:
-    """Monotone alignment of images (sequence order) to planned shots (flight order):
-    beam-searched Viterbi; returns the shot index per image (-1 = extra).
-
-    A step from the image last matched (k, shot jp) to image i on shot j costs the skipped
-    shots, the pitch and position misfit of i on j, the misfit of the displacement p_i - p_k
-    against q_j - q_jp (drift is slow) and, with a time model ``tm``, the misfit of the time
-    t_i - t_k against the planned flight time from jp to j (capped at ``tm.cap``, free across
-    a battery change: a planned sortie change matched by an image gap over ``gap_s``).
-
-    ``markov``: the flown-minus-planned offsets e are scored as the first-order
-    Gauss-Markov process the drift is -- e_i against phi * e_k (phi = exp(-dt / drift
-    time), variance rel_sd^2 + sd_d^2 (1 - phi^2)), the absolute offset only at the first
-    match (sd ``sd_a``) -- instead of each image's absolute offset independently, which
-    over-counts the evidence of correlated errors: a drift of about one station spacing
-    over minutes would otherwise make a one-station shift look better. Else (offsets
-    already removed): each image's offset at sd ``sd_a`` plus e_i - e_k."""
-    n, M, S = len(p), len(plan.q), params.max_skip
-    q, qp = plan.q, plan.pitch
-    sp = plan.wp_pitch_tol_deg[plan.shot_wp] / 3.0
-    ptol = plan.wp_pitch_tol_deg[plan.shot_wp]
-    miss_c, extra_c, jump_c = -math.log(params.miss_rate), -math.log(params.extra_rate) + 3.0, 25.0
-    w2 = rel_sd ** 2  # per-axis variance of the displacement error between close-in-time images
-    tree = cKDTree(q)
-    pv = np.isfinite(p).all(axis=1)
-    cand: list[np.ndarray] = [np.zeros(0, np.int64)] * n
-    if pv.any():
-        kk = min(16, M)
-        dd, ii = tree.query(p[pv], k=kk, distance_upper_bound=gate_m)
-        ii = np.asarray(ii).reshape(-1, kk)
-        for r, i in enumerate(np.flatnonzero(pv)):
-            c = ii[r]
-            cand[i] = c[c < M]
-
-    def emis(i: int, jj: np.ndarray, absolute: bool = True) -> np.ndarray:
-        if math.isfinite(pitch[i]):
-            dpt = pitch[i] - qp[jj]
-            c = 0.5 * (dpt / sp[jj]) ** 2
-            c[np.abs(dpt) > ptol[jj]] = np.inf
-        else:
-            c = np.ones(jj.shape)
-        if not pv[i]:  # an image that cannot be placed is never matched by sequence alone
-            return np.full(jj.shape, np.inf)
-        dv = np.linalg.norm(p[i] - q[jj], axis=-1)
-        if absolute:
-            c = c + 0.5 * (dv / sd_a) ** 2
-        c[dv > gate_m] = np.inf
-        return c
-
-    J = np.array([-1], np.int64)
-    Kl = np.array([-1], np.int64)
-    C = np.zeros(1)
-    steps = np.arange(S + 1)
-    hist_j, hist_par = [], []
-    for i in range(n):
-        jj = J[:, None] + 1 + steps[None, :]
-        par = np.repeat(np.arange(len(J)), S + 1).reshape(jj.shape)
-        keep = jj < M
-        jj, par = jj[keep], par[keep]
-        cost = C[par] + (jj - J[par] - 1) * miss_c + emis(i, jj, not markov)
-        jp, kp = J[par], Kl[par]
-        if markov:  # the absolute offset where the step has no placed previous match
-            first = ~((jp >= 0) & (kp >= 0) & pv[np.maximum(kp, 0)])
-            if first.any() and pv[i]:
-                cost[first] += 0.5 * (np.linalg.norm(p[i] - q[jj[first]], axis=-1) / sd_a) ** 2
-        if tm is not None:
-            cost += _time_cost(tm, t, i, jj, jp, kp, plan)
-        has = (jp >= 0) & (kp >= 0) & pv[i]
-        if has.any():
-            kh = kp[has]
-            ok = pv[kh]
-            if ok.any():
-                hi = np.flatnonzero(has)[ok]
-                dt = t[i] - t[kh[ok]]
-                dt = np.where(np.isfinite(dt), np.abs(dt), np.inf)
-                phi = np.exp(-dt / params.drift_time_s)
-                if markov:
-                    var = w2 + sd_d ** 2 * (1.0 - phi * phi)
-                    rel = (p[i] - q[jj[hi]]) - phi[:, None] * (p[kh[ok]] - q[jp[hi]])
-                else:
-                    var = w2 + 2.0 * sd_d ** 2 * (1.0 - phi)
-                    rel = (p[i] - p[kh[ok]]) - (q[jj[hi]] - q[jp[hi]])
-                cost[hi] += 0.5 * (rel * rel).sum(axis=1) / var + 1.5 * np.log(var / w2)
-        b = int(np.argmin(C))
-        cj = cand[i][cand[i] > J[b]]
-        if cj.size:
-            jj = np.concatenate([jj, cj])
-            par = np.concatenate([par, np.full(cj.size, b)])
-            cj_cost = C[b] + jump_c + emis(i, cj)
-            if tm is not None:
-                cj_cost = cj_cost + _time_cost(tm, t, i, cj, np.full(cj.size, J[b]), np.full(cj.size, Kl[b]), plan)
-            cost = np.concatenate([cost, cj_cost])
-        # extras keep their state
-        jj = np.concatenate([jj, J])
-        kk_new = np.concatenate([np.full(len(cost), i), Kl])
-        par = np.concatenate([par, np.arange(len(J))])
-        cost = np.concatenate([cost, C + extra_c])
-        fin = np.isfinite(cost)
-        jj, kk_new, par, cost = jj[fin], kk_new[fin], par[fin], cost[fin]
-        key = (jj + 1) * (n + 1) + (kk_new + 1)
-        o = np.lexsort((cost, key))
-        _, first = np.unique(key[o], return_index=True)
-        sel = o[first]
-        if sel.size > params.beam:  # half the beam for hypotheses matching image i: a step every
-            # hypothesis must pay (a pause) must not let "i is extra" crowd them all out
-            mt = kk_new[sel] == i
-            half = params.beam // 2
-            a_m, a_x = sel[mt], sel[~mt]
-            n_m = min(a_m.size, max(half, params.beam - a_x.size))
-            n_x = min(a_x.size, params.beam - n_m)
-            pick = []
-            for grp, k in ((a_m, n_m), (a_x, n_x)):
-                if k:
-                    pick.append(grp[np.argpartition(cost[grp], k - 1)[:k]] if k < grp.size else grp)
-            sel = np.concatenate(pick)
-        J, Kl, C = jj[sel], kk_new[sel], cost[sel]
-        hist_j.append(np.where(Kl == i, J, -1))
-        hist_par.append(par[sel])
-    res = np.full(n, -1, np.int64)
-    s = int(np.argmin(C))
-    for i in range(n - 1, -1, -1):
-        res[i] = hist_j[i][s]
-        s = int(hist_par[i][s])
-    return res
+def _white_noise(ps: np.ndarray, tol_m: float) -> tuple[float, float]:
+    """Per-axis sd of the position noise between consecutive images, from the pairs closer
+    than the tolerance (mostly shots of one waypoint): horizontal from the median of the
+    2D distance (Rayleigh), vertical from the median of |dz| (half-normal)."""
+    d = np.diff(ps, axis=0)
+    d = d[np.isfinite(d).all(axis=1)]
+    d = d[np.linalg.norm(d, axis=1) < tol_m]
+    if len(d) < 10:
+        return 0.2, 0.3
+    h = float(np.median(np.hypot(d[:, 0], d[:, 1]))) / (math.sqrt(2.0) * 1.1774)
+    v = float(np.median(np.abs(d[:, 2]))) / (math.sqrt(2.0) * 0.6745)
+    return min(max(1.25 * h, 0.01), tol_m), min(max(1.25 * v, 0.01), tol_m)
 
 
-def _initial_time_model(ts: np.ndarray, plan: _Plan, params: JoinParams) -> _TimeModel | None:
+def _barometric_heights(ps: np.ndarray, rels: np.ndarray, segs: list, checks: list,
+                        z_takeoff: np.ndarray | None) -> np.ndarray | None:
+    """Heights from the relative (barometric) altitude, where most images have one: within
+    a flight it is far steadier than a receiver's height, and one take-off apart from it.
+
+    With the take-off height given (``JoinParams.takeoff_h_ellps_m``) each image's height
+    is that plus its relative altitude (a wrong take-off height is a constant offset, found
+    later); a segment whose receiver heights disagree with those by more than 10 m took off
+    elsewhere and keeps its receiver heights. Without it the constant is the median of
+    (receiver height - relative altitude) over the whole job (one take-off point); where a
+    segment's own median disagrees by more than 3 m (another take-off point, or its
+    receiver heights are off) the barometer is not used at all, since a wrong constant
+    would put a whole ring on the next one. Returns local z per image (sequence order),
+    or None."""
+    has = np.isfinite(rels) & np.isfinite(ps[:, 2])
+    if has.sum() < max(10, 0.5 * len(ps)):
+        return None
+    if z_takeoff is not None and np.isfinite(z_takeoff[has]).all():
+        z = np.where(has, z_takeoff, ps[:, 2])
+        own = 0
+        for seg in segs:
+            h = seg[has[seg]]
+            if h.size >= 10 and abs(float(np.median(ps[h, 2] - z_takeoff[h]))) > 10.0:
+                z[seg] = ps[seg, 2]
+                own += 1
+        checks.append(("heights from relative altitude", int(has.sum()), "take-off height + relative altitude"
+                       + (f"; {own} segments keep their receiver heights (another take-off point?)" if own else "")))
+        return z
+    c = ps[:, 2] - rels
+    c_job = float(np.median(c[has]))
+    for seg in segs:
+        h = seg[has[seg]]
+        if h.size >= 10 and abs(float(np.median(c[h])) - c_job) > 3.0:
+            checks.append(("heights from relative altitude", 0, "not used: a segment's receiver heights are "
+                           f"{float(np.median(c[h])) - c_job:+.1f} m from the job's over its relative altitudes "
+                           "(another take-off point?)"))
+            return None
+    checks.append(("heights from relative altitude", int(has.sum()),
+                   f"relative altitude + {c_job:.2f} m (the take-off's local height, from the receiver heights)"))
+    return np.where(has, rels + c_job, ps[:, 2])
+
+
+def _horizontal_spread(ps: np.ndarray, pa: PlanArrays) -> float:
+    """Median horizontal distance of the images to their nearest planned shot."""
+    ok = np.isfinite(ps).all(axis=1)
+    if not ok.any():
+        return 0.0
+    _, j = pa.tree.query(ps[ok], k=1)
+    d = ps[ok] - pa.q[j]
+    return float(np.median(np.hypot(d[:, 0], d[:, 1])))
+
+
+def _initial_clock(ts: np.ndarray, plan: _Plan, params: JoinParams, photo_s: float) -> Clock | None:
     """A loose time model before any alignment: the scale from the median image interval
     against the median planned interval (None: no times, or times not asked for)."""
     if not params.use_times or np.isfinite(ts).sum() < max(10, 0.5 * len(ts)):
@@ -228,41 +158,77 @@ def _initial_time_model(ts: np.ndarray, plan: _Plan, params: JoinParams) -> _Tim
     if d.size < 10 or dT.size < 1:
         return None
     scale = float(np.clip(np.median(d) / np.median(dT), 0.25, 4.0))
-    return _TimeModel(scale, 0.7, 0.03, params.time_cap, params.gap_s)
+    return Clock(scale, 2.5, 0.08, photo_s)
 
 
-def _fit_time_model(ts: np.ndarray, a: np.ndarray, plan: _Plan, params: JoinParams, tm: _TimeModel,
-                    checks: list) -> _TimeModel | None:
-    """The time model refitted on consecutive matches of an alignment: scale (median
-    ratio) and spread (MAD of the residuals, at least 0.5 s: times are whole seconds)."""
-    mi = np.flatnonzero(a >= 0)
+def _fit_clock(ts: np.ndarray, shot: np.ndarray, sure: np.ndarray, plan: _Plan, params: JoinParams, ck: Clock,
+               checks: list) -> Clock:
+    """The time model refitted on consecutive sure matches: scale (median ratio) and spread
+    (MAD of the residuals, at least 1 s: times are whole seconds and jitter)."""
+    mi = np.flatnonzero(sure & (shot >= 0))
     if mi.size < 11:
-        return tm
-    j0, j1 = a[mi[:-1]], a[mi[1:]]
+        return ck
+    j0, j1 = shot[mi[:-1]], shot[mi[1:]]
     dt = ts[mi[1:]] - ts[mi[:-1]]
     dT = plan.t_plan[j1] - plan.t_plan[j0]
-    ok = np.isfinite(dt) & (plan.sortie[j1] == plan.sortie[j0]) & (dT > 0.5) & (dt < params.gap_s)
+    ok = np.isfinite(dt) & (plan.sortie[j1] == plan.sortie[j0]) & (dT > 0.5) & (dt < params.gap_s) & (j1 == j0 + 1)
     if ok.sum() < 10:
-        return tm
+        return ck
     scale = float(np.median(dt[ok] / dT[ok]))
     r = dt[ok] - scale * dT[ok]
-    sd0 = max(0.5, 1.4826 * float(np.median(np.abs(r - np.median(r)))))
+    sd0 = max(1.0, 1.4826 * float(np.median(np.abs(r - np.median(r)))))
     checks.append(("time model", int(ok.sum()), f"image intervals = {scale:.3f} x planned flight time, "
                    f"residual sd {sd0:.2f} s"))
-    return _TimeModel(scale, sd0, 0.02, params.time_cap, params.gap_s)
+    return Clock(scale, sd0, 0.03, ck.photo_s)
+
+
+def _fit_noise(ps: np.ndarray, shot: np.ndarray, sure: np.ndarray, plan: _Plan, nz: Noise, tol_m: float,
+               params: JoinParams) -> Noise:
+    """The receiver model refitted on sure matches: the drift's size per axis from the
+    offsets, the white part from what a running median of them leaves."""
+    mi = np.flatnonzero(sure & (shot >= 0) & np.isfinite(ps).all(axis=1))
+    if mi.size < 20:
+        return nz
+    e = ps[mi] - plan.q[shot[mi]]
+    sm = median_filter(e, size=(min(params.smooth_window, len(e)), 1), mode="nearest")
+    w = e - sm
+    wh = 1.4826 * float(np.median(np.hypot(w[:, 0], w[:, 1]))) / 1.1774
+    wv = 1.4826 * float(np.median(np.abs(w[:, 2])))
+    dh = 1.4826 * float(np.median(np.hypot(e[:, 0] - np.median(e[:, 0]), e[:, 1] - np.median(e[:, 1])))) / 1.1774
+    dv = 1.4826 * float(np.median(np.abs(e[:, 2] - np.median(e[:, 2]))))
+    wh, wv = min(max(wh, 0.01), tol_m), min(max(wv, 0.01), tol_m)
+    long_v = nz.tau_v_s is not None  # receiver heights: the level is loosely known
+    return replace(nz, white_h=wh, white_v=wv, drift_h=max(dh, 2 * wh, 0.05), drift_v=max(dv, 2 * wv, 0.05),
+                   abs_h=max(2 * dh, 0.3), abs_v=max(2 * dv, 3.0 if long_v else 0.3))
+
+
+def _plan_arrays(plan: _Plan) -> PlanArrays:
+    return PlanArrays(plan.q, plan.pitch, plan.wp_pitch_tol_deg[plan.shot_wp], plan.sortie, plan.t_plan,
+                      cKDTree(plan.q))
+
+
+def _run(ps, pits, ts, rels, segs, pa, nz, ck, costs, gate) -> tuple[np.ndarray, np.ndarray, list, float]:
+    n = len(ps)
+    shot, prob, top = np.full(n, -1, np.int64), np.zeros(n), [[] for _ in range(n)]
+    ll = 0.0
+    for seg in segs:
+        post = align_segment(ps[seg], pits[seg], ts[seg], rels[seg], pa, nz, ck, costs, gate)
+        shot[seg], prob[seg] = post.shot, post.prob
+        for k, i in enumerate(seg):
+            top[i] = post.top[k]
+        ll += post.log_likelihood
+    return shot, prob, top, ll
 
 
 def _match_sequence(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, order: np.ndarray, plan: _Plan,
-                    params: JoinParams, out: dict, checks: list) -> None:
+                    params: JoinParams, out: dict, checks: list, rel: np.ndarray | None = None,
+                    photo_s: float = 2.0, z_takeoff: np.ndarray | None = None) -> None:
+    """Align the images in time order to the planned shots, segment by segment, with a
+    posterior probability for every match (see :mod:`heritage_survey.flown.hmm`)."""
+    n = len(p)
     ps, pits, ts = p[order], pitch[order], t[order]
+    rels = (rel[order] if rel is not None else np.full(n, np.nan))
     tol_m = float(np.median(plan.wp_tol_m))
-    if params.gnss_white_sd_m is not None:
-        rel_sd = math.sqrt(2.0) * params.gnss_white_sd_m
-    else:  # consecutive images closer than the tolerance: mostly shots of one waypoint
-        d = np.linalg.norm(np.diff(ps, axis=0), axis=1)
-        d = d[np.isfinite(d) & (d < tol_m)]
-        rel_sd = float(np.median(d)) / 1.538 if d.size >= 10 else 0.2  # median of a 3D normal's norm
-        rel_sd = min(max(rel_sd * 1.25, 0.03), tol_m)  # the cut biases it low
     timed = np.isfinite(ts).sum() >= 0.5 * len(ts)
     if not timed:  # no times: the drift model on the image count instead
         dT = np.diff(plan.t_plan)[plan.sortie[1:] == plan.sortie[:-1]]
@@ -270,81 +236,300 @@ def _match_sequence(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, order: np.n
         ts = np.arange(len(ts)) * step
         checks.append(("pseudo times", len(ts), f"most images have no time: {step:.2f} s per image assumed "
                        "for the drift model (in file order)"))
-    tm = _initial_time_model(ts, plan, params) if timed else None
-    a1 = _align(ps, pits, ts, plan, params, params.gnss_sd_m, params.gnss_sd_m / 2.0, params.max_offset_m, rel_sd,
-                tm, markov=True)
-    m1 = a1 >= 0
-    if tm is not None:
-        tm = _fit_time_model(ts, a1, plan, params, tm, checks)
-    pc = ps.copy()
-    if m1.sum() >= 3:
-        r = ps[m1] - plan.q[a1[m1]]
-        rv = np.isfinite(r).all(axis=1)
-        if rv.sum() >= 3:
-            x = np.flatnonzero(m1)[rv]
-            sm = median_filter(r[rv], size=(min(params.smooth_window, int(rv.sum())), 1), mode="nearest")
-            off = np.column_stack([np.interp(np.arange(len(ps)), x, sm[:, c]) for c in range(3)])
-            pc = ps - off
-            res = r[rv] - sm
-            sd = max(1.4826 * float(np.median(np.abs(res))), 0.03)
-            gate = max(8.0 * sd, 2.0 * float(np.median(plan.wp_tol_m)))
-            checks.append(("offset removed", int(rv.sum()), f"median flown-planned offset "
-                           f"{np.linalg.norm(np.median(sm, axis=0)):.2f} m; residual sd {sd:.3f} m"))
-            sd_a = max(2.0 * sd, 0.3 * tol_m)
-            if params.gnss_white_sd_m is None:  # displacements between consecutive matches
-                mi = np.flatnonzero(m1)
-                dr = (ps[mi[1:]] - ps[mi[:-1]]) - (plan.q[a1[mi[1:]]] - plan.q[a1[mi[:-1]]])
-                dr = dr[np.isfinite(dr).all(axis=1)]
-                if len(dr) >= 10:
-                    rel_sd = min(max(1.4826 * float(np.median(np.abs(dr - np.median(dr, axis=0)))), 0.03), tol_m)
-            checks.append(("displacement noise", int(m1.sum()), f"sd {rel_sd:.3f} m per axis between "
-                           "consecutive images"))
-            if tm is not None:  # times anchor the alignment: the drift model again, its size from pass 1
-                dsd = float(np.max(1.4826 * np.median(np.abs(r[rv] - np.median(r[rv], axis=0)), axis=0)))
-                dsd = min(max(dsd, 2.0 * rel_sd), params.gnss_sd_m)
-                checks.append(("drift", int(rv.sum()), f"sd {dsd:.2f} m per axis (largest axis)"))
-                a1 = _align(ps, pits, ts, plan, params, dsd, dsd, params.max_offset_m, rel_sd, tm, markov=True)
-            else:
-                a1 = _align(pc, pits, ts, plan, params, sd_a, sd_a, gate, rel_sd, tm)
-    res_all = np.full(len(p), -1, np.int64)
-    res_all[order] = a1
+    segs = _segments(ts, params.gap_s) if timed else [np.arange(n)]
+    checks.append(("segments", len(segs), "runs of images between battery changes (time gaps over "
+                   f"{params.gap_s:g} s), each aligned on its own"))
+    pa = _plan_arrays(plan)
+    baro = _barometric_heights(ps, rels, segs, checks, None if z_takeoff is None else z_takeoff[order])
+    if baro is not None:  # heights from the barometer: precise within a flight, one constant apart
+        ps = ps.copy()
+        ps[:, 2] = baro
+        rels = np.full(n, np.nan)  # (counted once: as the heights)
+    wh, wv = (params.gnss_white_sd_m,) * 2 if params.gnss_white_sd_m is not None else _white_noise(ps, tol_m)
+    g = params.gnss_sd_m
+    # a receiver's height error wanders for the length of a sortie (random walk, steps): its
+    # level says little about which ring an image is on, so it is given a long memory
+    nz = Noise(white_h=wh, white_v=wv, drift_h=g, drift_v=1.5 * g if baro is None else max(3 * wv, 0.3),
+               tau_s=params.drift_time_s, abs_h=g, abs_v=1.5 * g if baro is None else 1.0,
+               tau_v_s=None if baro is not None else 4.0 * params.drift_time_s)
+    # a constant offset of the whole flight (wrong take-off height, base station, datum)
+    near_h = _horizontal_spread(ps, pa)
+    cands = offset_candidates(ps, pits, pa, sd_h=max(3 * wh, near_h, 0.15), sd_v=max(3 * wv, 0.15), seed=0)
+    zero = next(c for c in cands if not np.any(c.offset_m))
+    best = cands[0]
+    if np.any(best.offset_m) and best.score - zero.score > params.offset_margin:
+        b = best.offset_m
+        checks.append(("constant offset", n, "flown minus planned (local x, y, z) "
+                       f"{b[0]:+.2f}, {b[1]:+.2f}, {b[2]:+.2f} m removed (log-likelihood +{best.score - zero.score:.0f} "
+                       "over none)"))
+        ps = ps - b
+    ck = _initial_clock(ts, plan, params, photo_s) if timed else None
+    costs = Costs(miss=math.log(params.miss_rate), extra=math.log(params.extra_rate), start=-5.0, jump=-25.0,
+                  switch=-12.0, max_skip=params.max_skip, beam=params.beam)
+    gate = params.max_offset_m
+    shot, prob, top, _ = _run(ps, pits, ts, rels, segs, pa, nz, ck, costs, gate)
+    sure = prob >= params.min_confidence
+    nz = _fit_noise(ps, shot, sure, plan, nz, tol_m, params)
+    if ck is not None:
+        ck = _fit_clock(ts, shot, sure, plan, params, ck, checks)
+    checks.append(("receiver model", int((sure & (shot >= 0)).sum()),
+                   f"white sd {nz.white_h:.3f} m horizontal, {nz.white_v:.3f} m vertical; drift sd "
+                   f"{nz.drift_h:.2f} m horizontal, {nz.drift_v:.2f} m vertical"))
+    gate = min(params.max_offset_m, max(4.0 * max(nz.abs_h, nz.abs_v), 3.0 * tol_m))
+    shot, prob, top, _ = _run(ps, pits, ts, rels, segs, pa, nz, ck, costs, gate)
+    joined = _join_pauses(segs, shot, prob, plan, params)
+    if len(joined) < len(segs):  # a pause, not a battery change: the flight goes on where it stopped
+        checks.append(("pauses", len(segs) - len(joined), "time gaps where the flight went on with the next "
+                       "planned shot of the same sortie: aligned as one segment"))
+        segs = joined
+        shot, prob, top, _ = _run(ps, pits, ts, rels, segs, pa, nz, ck, costs, gate)
+    doubt = _alias_doubt(ps, pits, ts, rels, segs, shot, plan, pa, nz, ck, costs, params, checks, gate)
+
+    spot = max(0.5, 4.0 * math.sqrt(2.0) * max(nz.white_h, nz.white_v))
+    dup_of = _merge_twins(shot, prob, top, segs, params.min_confidence, ps, pits, spot)
+    res_all = np.full(n, -1, np.int64)
+    res_all[order] = shot
+    conf = np.zeros(n)
+    conf[order] = prob
+    tops: list = [[] for _ in range(n)]
+    for k, i in enumerate(order):
+        tops[i] = top[k]
+    placed = np.isfinite(p).all(axis=1)
+    out["method"][placed] = "sequence"
+    out["confidence"] = conf
+    out["top"] = tops
+    ids = plan.shots["shot_id"].to_numpy(dtype=object)
+    doubt_all = [""] * n
+    for k, i in enumerate(order):
+        doubt_all[i] = doubt[k]
+    for i in range(n):
+        j = res_all[i]
+        if j < 0:
+            continue
+        if doubt_all[i]:
+            out["status"][i] = "ambiguous"
+            out["note"][i].append(f"{doubt_all[i]}; aligned as {ids[j]}")
+        elif conf[i] >= params.min_confidence:
+            out["shot"][i], out["wp"][i], out["status"][i] = j, plan.shot_wp[j], "matched"
+        else:
+            out["status"][i] = "ambiguous"
+            alts = ", ".join(f"{ids[a]} ({pr:.2f})" for a, pr in tops[i])
+            out["note"][i].append(f"confidence {conf[i]:.2f} below {params.min_confidence:g}; candidates {alts}")
+    for k, j in dup_of.items():  # the twin of a shot taken twice in a row
+        i = order[k]
+        out["shot"][i], out["wp"][i], out["status"][i] = j, plan.shot_wp[j], "duplicate"
+        conf[i] = prob[k]
+    nanp = ~np.isfinite(pitch)
+    for i in np.flatnonzero((res_all >= 0) & nanp):
+        out["note"][i].append("no gimbal pitch: shot by sequence")
+    # the offset each image sits at (running median of its segment's sure matches), for the extras
     p_corr = np.full_like(p, np.nan)
+    pc = ps.copy()
+    for seg in segs:
+        m = seg[(shot[seg] >= 0) & (prob[seg] >= params.min_confidence) & np.isfinite(ps[seg]).all(axis=1)]
+        if m.size >= 3:
+            r = ps[m] - plan.q[shot[m]]
+            sm = median_filter(r, size=(min(params.smooth_window, len(r)), 1), mode="nearest")
+            pc[seg] = ps[seg] - np.column_stack([np.interp(seg, m, sm[:, c]) for c in range(3)])
     p_corr[order] = pc
     out["p_corr"] = p_corr
-    out["method"][np.isfinite(p).all(axis=1)] = "sequence"
-    m = res_all >= 0
-    out["shot"][m] = res_all[m]
-    out["wp"][m] = plan.shot_wp[res_all[m]]
-    out["status"][m] = "matched"
-    nanp = ~np.isfinite(pitch)
-    for i in np.flatnonzero(m & nanp):
-        out["note"][i].append("no gimbal pitch: shot by sequence")
-    # extras: a duplicate of the shot matched just before or after it in time, where the
-    # corrected position and the pitch say so; the image the alignment chose stays matched
-    ex = np.flatnonzero(~m & np.isfinite(p_corr).all(axis=1))
+    _place_extras(p_corr, pitch, res_all, conf, order, plan, params, out, same_spot_m=spot)
+    _mark_reflights(res_all, ts, order, segs, out)
+
+
+def _join_pauses(segs: list, shot: np.ndarray, prob: np.ndarray, plan: _Plan, params: JoinParams) -> list:
+    """Segments that are one sortie cut by a pause: the last sure match before the gap and
+    the first after it are in one planned sortie, at most ``max_skip`` shots apart."""
+    out = [segs[0]] if segs else []
+    for seg in segs[1:]:
+        prev = out[-1]
+        a = prev[(shot[prev] >= 0) & (prob[prev] >= params.min_confidence)]
+        b = seg[(shot[seg] >= 0) & (prob[seg] >= params.min_confidence)]
+        if a.size and b.size:
+            ja, jb = shot[a[-1]], shot[b[0]]
+            if plan.sortie[ja] == plan.sortie[jb] and 0 < jb - ja <= params.max_skip + 1:
+                out[-1] = np.concatenate([prev, seg])
+                continue
+        out.append(seg)
+    return out
+
+
+def _alias_doubt(ps, pits, ts, rels, segs, shot, plan: _Plan, pa: PlanArrays, nz: Noise, ck: Clock | None,
+                 costs: Costs, params: JoinParams, checks: list, gate: float) -> list[str]:
+    """Per image (sequence order): why its segment is in doubt ("" where it is not): the
+    segment's alignment beats the same path shifted along its line, or onto the next
+    line, by less than ``params.alias_margin`` (see :mod:`heritage_survey.flown.aliases`)."""
+    lat = Lattice.of(plan.shots, plan.q)
+    doubt = [""] * len(ps)
+    n_doubt = 0
+    line_of = lat.surface.astype(object) + "/" + lat.line.astype(str)
+    for seg in segs:
+        a = shot[seg]
+        on = np.flatnonzero(a >= 0)
+        if on.size < 1:
+            continue
+        args = (ps[seg], pits[seg], ts[seg], rels[seg], pa, nz, ck, costs)
+        ll0 = path_log_likelihood(*args, a, gate)
+        # each run of the segment on one line may be the alias on its own (a few images at
+        # a sortie's start that belong to the previous one), and so may the whole segment
+        keys = line_of[a[on]]
+        cuts = np.flatnonzero(keys[1:] != keys[:-1]) + 1
+        runs = [on[r] for r in np.split(np.arange(on.size), cuts)]
+        if len(runs) > 1:
+            runs.append(on)
+        for run in runs:
+            best, label = -np.inf, ""
+            for ds, dl in SHIFTS:
+                alt = a.copy()
+                moved = lat.shifted(a[run], ds, dl)
+                gone = int((moved == -2).sum())
+                if gone > 0.5 * run.size:
+                    continue
+                alt[run] = np.where(moved == -2, -1, moved)
+                ll = path_log_likelihood(*args, alt, gate) + gone * (costs.extra - 10.0)
+                if ll > best:
+                    best = ll
+                    label = (f"{abs(ds)} station{'s' if abs(ds) > 1 else ''} {'on' if ds > 0 else 'back'} along "
+                             "its line" if ds else f"one line {'up' if dl > 0 else 'down'}")
+            margin = ll0 - best
+            if margin < params.alias_margin:
+                n_doubt += 1
+                for i in seg[run]:
+                    doubt[i] = (f"{run.size} images here fit {label} nearly as well (log-likelihood margin "
+                                f"{margin:.1f})")
+    if n_doubt:
+        checks.append(("runs in doubt", n_doubt, "runs of images whose alignment beats a shifted copy of itself "
+                       f"by less than {params.alias_margin:g}: their matches are ambiguous"))
+    return doubt
+
+
+def _merge_twins(shot: np.ndarray, prob: np.ndarray, top: list, segs: list, min_conf: float, ps: np.ndarray,
+                 pits: np.ndarray, same_spot_m: float) -> dict[int, int]:
+    """Two images in a row on one spot, at one pitch, share the posterior of its shot between them
+    (which one is the shot and which the second exposure is a toss-up, the shot is not):
+    where their probabilities of that shot add up to ``min_conf``, the likelier one is the
+    match (with the sum as its confidence) and the other its duplicate. Changes ``shot``
+    and ``prob`` in place (sequence order); returns {twin's sequence index: shot}."""
+    twins: dict[int, int] = {}
+    for seg in segs:
+        for a, b in zip(seg[:-1], seg[1:]):
+            if a in twins or b in twins or (prob[a] >= min_conf and prob[b] >= min_conf):
+                continue
+            if not np.linalg.norm(ps[a] - ps[b]) <= same_spot_m:  # twins stand on one spot
+                continue
+            if math.isfinite(pits[a]) and math.isfinite(pits[b]) and abs(pits[a] - pits[b]) >= 3.0:
+                continue
+            pa, pb = dict(top[a]), dict(top[b])
+            common = set(pa) & set(pb)
+            if not common:
+                continue
+            j = max(common, key=lambda s: pa[s] + pb[s])
+            total = min(1.0, pa[j] + pb[j])
+            if total < min_conf:
+                continue
+            keep, other = (a, b) if pa[j] >= pb[j] else (b, a)
+            shot[keep], prob[keep] = j, total
+            shot[other], prob[other] = -1, total
+            twins[int(other)] = int(j)
+    return twins
+
+
+def _place_extras(p_corr: np.ndarray, pitch: np.ndarray, res_all: np.ndarray, conf: np.ndarray, order: np.ndarray,
+                  plan: _Plan, params: JoinParams, out: dict, same_spot_m: float = 0.5) -> None:
+    """Images the alignment left out: a second shot of the shot matched next to it in time,
+    taken from the same spot (within ``same_spot_m`` of that image, at its pitch:
+    ``duplicate``); the one missing shot that fits it after the offset is removed, where
+    no other does (a waypoint flown out of its planned order: ``matched`` with a note);
+    else ``unmatched`` with the reason."""
+    n = len(p_corr)
     rank = out["rank"]
-    n = len(p)
+    matched = np.isin(out["status"], ("matched", "duplicate"))
+    taken = set(out["shot"][matched & (out["shot"] >= 0)].tolist())
+    for i in np.flatnonzero(out["status"] == "ambiguous"):  # a shot an ambiguous image may be is not free
+        taken.update(s for s, _ in out["top"][i])
+    ex = np.flatnonzero((res_all < 0) & (out["status"] == "unmatched") & np.isfinite(p_corr).all(axis=1))
+    if not ex.size:
+        return
     near_shots = [set() for _ in range(n)]
     for i in ex:
         for rr in (rank[i] - 1, rank[i] + 1):
-            if 0 <= rr < n and res_all[order[rr]] >= 0:
-                near_shots[i].add(int(res_all[order[rr]]))
-    if ex.size:
-        d, w = plan.tree.query(p_corr[ex], k=1)
-        for i, di, wi in zip(ex, d, w):
-            if di > plan.wp_tol_m[wi]:
-                out["note"][i].append("no planned waypoint within tolerance after offset removal"
-                                      if m.any() else f"nothing planned within {params.max_offset_m} m")
+            if 0 <= rr < n and out["status"][order[rr]] == "matched":
+                k = order[rr]
+                same_pitch = not (math.isfinite(pitch[i]) and math.isfinite(pitch[k])) or abs(pitch[i] - pitch[k]) < 3.0
+                if np.linalg.norm(p_corr[i] - p_corr[k]) <= same_spot_m and same_pitch:
+                    near_shots[i].add(int(out["shot"][k]))
+    for i in ex:
+        near = plan.tree.query_ball_point(p_corr[i], r=float(plan.wp_tol_m.max()))
+        fits = []
+        for w in near:
+            if np.linalg.norm(p_corr[i] - plan.wp_xyz[w]) > plan.wp_tol_m[w]:
                 continue
-            sh = plan.wp_shots[wi][plan.wp_shots[wi] >= 0]
-            dp = np.abs(plan.pitch[sh] - pitch[i]) if np.isfinite(pitch[i]) else np.zeros(sh.size)
-            s = int(sh[np.argmin(dp)])
-            if dp.min() > plan.wp_pitch_tol_deg[wi]:
-                out["note"][i].append(f"pitch {pitch[i]:.1f} deg fits no shot of {plan.wp_ids[wi]}")
-            elif s in near_shots[i]:
-                out["shot"][i], out["wp"][i], out["status"][i] = s, wi, "duplicate"
-            else:
-                out["note"][i].append(f"near planned shot {plan.shots['shot_id'].iloc[s]} but out of sequence")
+            for s in plan.wp_shots[w][plan.wp_shots[w] >= 0]:
+                if not math.isfinite(pitch[i]) or abs(plan.pitch[s] - pitch[i]) <= plan.wp_pitch_tol_deg[w]:
+                    fits.append((int(s), int(w)))
+        dup = [f for f in fits if f[0] in near_shots[i]]
+        free = [f for f in fits if f[0] not in taken]
+        if dup:
+            out["shot"][i], out["wp"][i], out["status"][i] = dup[0][0], dup[0][1], "duplicate"
+        elif len(free) == 1:
+            s, w = free[0]
+            out["shot"][i], out["wp"][i], out["status"][i] = s, w, "matched"
+            taken.add(s)
+            out["note"][i].append("out of the planned order: the only missing shot that fits")
+        elif len(free) > 1:
+            out["status"][i] = "ambiguous"
+            ids = plan.shots["shot_id"].to_numpy(dtype=object)
+            out["note"][i].append("out of sequence; missing shots that fit: "
+                                  + ", ".join(str(ids[s]) for s, _ in free[:4]))
+        elif fits:
+            out["note"][i].append(f"near planned shot {plan.shots['shot_id'].iloc[fits[0][0]]} but out of sequence")
+        else:
+            out["note"][i].append("no planned waypoint within tolerance after offset removal")
+
+
+def _mark_reflights(res_all: np.ndarray, ts: np.ndarray, order: np.ndarray, segs: list, out: dict,
+                    min_run: int = 6) -> None:
+    """A shot matched in two segments: where the later segment matches a run of at least
+    ``min_run`` images in a row to shots already taken (a ring or waypoints flown again),
+    those images are re-flights of them; a shorter run (one image, a stray near a shot that
+    was flown after the battery change) cannot say which of the two is the shot: both are
+    ``ambiguous``."""
+    seg_of = np.empty(len(order), np.int64)
+    for k, seg in enumerate(segs):
+        seg_of[order[seg]] = k
+    st, sh = out["status"], out["shot"]
+    on = np.flatnonzero((st == "matched") & (sh >= 0))
+    on = on[np.argsort(out["rank"][on], kind="stable")]
+    first: dict[int, int] = {}
+    again = np.zeros(len(st), bool)
+    for i in on:
+        s = int(sh[i])
+        if s not in first:
+            first[s] = int(i)
+        elif seg_of[i] != seg_of[first[s]]:
+            again[i] = True
+    seq = order  # images in sequence order
+    flags = again[seq]
+    k = 0
+    while k < len(seq):
+        if not flags[k]:
+            k += 1
+            continue
+        e = k
+        while e + 1 < len(seq) and (flags[e + 1] or st[seq[e + 1]] != "matched"):
+            e += 1
+        run = [int(i) for i in seq[k:e + 1] if again[i]]
+        if len(run) >= min_run:
+            for i in run:
+                st[i] = "reflight"
+                out["note"][i].append("the shot was flown again in a later sortie")
+        else:
+            for i in run:
+                j = first[int(sh[i])]
+                for x in (i, j):
+                    st[x] = "ambiguous"
+                    out["note"][x].append("matched to a shot that another sortie's image also matches")
+        k = e + 1
 
 
 def _resolve_duplicates(out: dict, dist: np.ndarray) -> None:
