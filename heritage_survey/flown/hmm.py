@@ -291,10 +291,13 @@ def align_segment(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, rel: np.ndarr
                 if bj.size:
                     e_par.append(bpar), e_j.append(bj)
                     e_lp.append(costs.back + seg.emission(i, bj) + seg.step(i, bj, J[bpar], K[bpar], costs.switch))
-                # a jump beyond the windows, from the best matched parent (a re-synchronisation,
-                # or another sortie: the last waypoint of one flown after a battery change)
+                # a jump beyond the windows, from the best matched parent: forward (a
+                # re-synchronisation), or back into another sortie (the last waypoint of one
+                # flown after a battery change, sorties flown out of order), never back into
+                # the part of its own sortie already flown
                 b = mp[int(np.argmax(A[mp]))]
-                far = cand[(cand > J[b] + S + 1) | (cand < J[b] - costs.max_back)]
+                far = cand[(cand > J[b] + S + 1)
+                           | ((cand < J[b] - costs.max_back) & (plan.sortie[cand] != plan.sortie[J[b]]))]
                 if far.size:
                     e_par.append(np.full(far.size, b)), e_j.append(far)
                     e_lp.append(costs.jump + seg.emission(i, far) + seg.absolute(i, far))

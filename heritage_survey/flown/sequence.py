@@ -283,12 +283,14 @@ def _match_sequence(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, order: np.n
                        "planned shot of the same sortie: aligned as one segment"))
         segs = joined
         shot, prob, top, _ = _run(ps, pits, ts, rels, segs, pa, nz, ck, costs, gate)
-    doubt = _alias_doubt(ps, pits, ts, rels, segs, shot, plan, pa, nz, ck, costs, params, checks, gate)
+    doubt, alias = _alias_doubt(ps, pits, ts, rels, segs, shot, plan, pa, nz, ck, costs, params, checks, gate)
 
     spot = max(0.5, 4.0 * math.sqrt(2.0) * max(nz.white_h, nz.white_v))
     dup_of = _merge_twins(shot, prob, top, segs, params.min_confidence, ps, pits, spot)
     res_all = np.full(n, -1, np.int64)
     res_all[order] = shot
+    alias_all = np.full(n, -1, np.int64)
+    alias_all[order] = alias
     conf = np.zeros(n)
     conf[order] = prob
     tops: list = [[] for _ in range(n)]
@@ -334,7 +336,7 @@ def _match_sequence(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, order: np.n
     p_corr[order] = pc
     out["p_corr"] = p_corr
     _place_extras(p_corr, pitch, res_all, conf, order, plan, params, out, same_spot_m=spot)
-    _mark_reflights(res_all, ts, order, segs, out)
+    _mark_reflights(res_all, ts, order, segs, out, alias_all)
 
 
 def _join_pauses(segs: list, shot: np.ndarray, prob: np.ndarray, plan: _Plan, params: JoinParams) -> list:
@@ -355,12 +357,14 @@ def _join_pauses(segs: list, shot: np.ndarray, prob: np.ndarray, plan: _Plan, pa
 
 
 def _alias_doubt(ps, pits, ts, rels, segs, shot, plan: _Plan, pa: PlanArrays, nz: Noise, ck: Clock | None,
-                 costs: Costs, params: JoinParams, checks: list, gate: float) -> list[str]:
-    """Per image (sequence order): why its segment is in doubt ("" where it is not): the
+                 costs: Costs, params: JoinParams, checks: list, gate: float) -> tuple[list[str], np.ndarray]:
+    """Per image (sequence order): why its run is in doubt ("" where it is not), and the
+    shot its best alias gives it (-1 where none): the
     segment's alignment beats the same path shifted along its line, or onto the next
     line, by less than ``params.alias_margin`` (see :mod:`heritage_survey.flown.aliases`)."""
     lat = Lattice.of(plan.shots, plan.q)
     doubt = [""] * len(ps)
+    alias = np.full(len(ps), -1, np.int64)
     n_doubt = 0
     line_of = lat.surface.astype(object) + "/" + lat.line.astype(str)
     for seg in segs:
@@ -368,8 +372,6 @@ def _alias_doubt(ps, pits, ts, rels, segs, shot, plan: _Plan, pa: PlanArrays, nz
         on = np.flatnonzero(a >= 0)
         if on.size < 1:
             continue
-        args = (ps[seg], pits[seg], ts[seg], rels[seg], pa, nz, ck, costs)
-        ll0 = path_log_likelihood(*args, a, gate)
         # each run of the segment on one line may be the alias on its own (a few images at
         # a sortie's start that belong to the previous one), and so may the whole segment
         keys = line_of[a[on]]
@@ -378,29 +380,38 @@ def _alias_doubt(ps, pits, ts, rels, segs, shot, plan: _Plan, pa: PlanArrays, nz
         if len(runs) > 1:
             runs.append(on)
         for run in runs:
+            # only the steps into, within and out of the run change: score that window
+            k0, k1 = int(np.searchsorted(on, run[0])), int(np.searchsorted(on, run[-1]))
+            lo, hi = on[max(k0 - 1, 0)], on[min(k1 + 1, on.size - 1)] + 1
+            w = seg[lo:hi]
+            args = (ps[w], pits[w], ts[w], rels[w], pa, nz, ck, costs)
+            aw = a[lo:hi]
+            ll0 = path_log_likelihood(*args, aw, gate)
+            rw = run - lo
             best, label = -np.inf, ""
             for ds, dl in SHIFTS:
-                alt = a.copy()
-                moved = lat.shifted(a[run], ds, dl)
+                alt = aw.copy()
+                moved = lat.shifted(aw[rw], ds, dl)
                 gone = int((moved == -2).sum())
                 if gone > 0.5 * run.size:
                     continue
-                alt[run] = np.where(moved == -2, -1, moved)
+                alt[rw] = np.where(moved == -2, -1, moved)
                 ll = path_log_likelihood(*args, alt, gate) + gone * (costs.extra - 10.0)
                 if ll > best:
-                    best = ll
+                    best, best_alt = ll, alt
                     label = (f"{abs(ds)} station{'s' if abs(ds) > 1 else ''} {'on' if ds > 0 else 'back'} along "
                              "its line" if ds else f"one line {'up' if dl > 0 else 'down'}")
             margin = ll0 - best
             if margin < params.alias_margin:
                 n_doubt += 1
-                for i in seg[run]:
+                for i, j in zip(seg[run], best_alt[rw]):
                     doubt[i] = (f"{run.size} images here fit {label} nearly as well (log-likelihood margin "
                                 f"{margin:.1f})")
+                    alias[i] = j
     if n_doubt:
         checks.append(("runs in doubt", n_doubt, "runs of images whose alignment beats a shifted copy of itself "
                        f"by less than {params.alias_margin:g}: their matches are ambiguous"))
-    return doubt
+    return doubt, alias
 
 
 def _merge_twins(shot: np.ndarray, prob: np.ndarray, top: list, segs: list, min_conf: float, ps: np.ndarray,
@@ -488,7 +499,7 @@ def _place_extras(p_corr: np.ndarray, pitch: np.ndarray, res_all: np.ndarray, co
 
 
 def _mark_reflights(res_all: np.ndarray, ts: np.ndarray, order: np.ndarray, segs: list, out: dict,
-                    min_run: int = 6) -> None:
+                    alias_all: np.ndarray, min_run: int = 6) -> None:
     """A shot matched in two segments: where the later segment matches a run of at least
     ``min_run`` images in a row to shots already taken (a ring or waypoints flown again),
     those images are re-flights of them; a shorter run (one image, a stray near a shot that
@@ -508,6 +519,16 @@ def _mark_reflights(res_all: np.ndarray, ts: np.ndarray, order: np.ndarray, segs
             first[s] = int(i)
         elif seg_of[i] != seg_of[first[s]]:
             again[i] = True
+        else:  # twice in one segment: the later match is no re-flight, and in doubt
+            st[i] = "ambiguous"
+            out["note"][i].append("its shot is matched by an earlier image of the same sortie")
+    # a shot that an image in doubt in another segment was aligned to is in doubt here too
+    for i in np.flatnonzero(st == "ambiguous"):
+        for cand in {int(res_all[i]), int(alias_all[i])} - {-1}:
+            j = first.get(cand)
+            if j is not None and seg_of[j] != seg_of[i] and st[j] == "matched" and not again[j]:
+                st[j] = "ambiguous"
+                out["note"][j].append("another sortie's image in doubt may be this shot")
     seq = order  # images in sequence order
     flags = again[seq]
     k = 0
