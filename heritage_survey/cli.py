@@ -21,13 +21,20 @@ __all__ = ["main", "parse_length_m", "parse_takeoff"]
 
 
 
-def parse_length_m(text: str, *, name: str = "length") -> float:
-    """``'3.2mm'``, ``'0.32cm'``, ``'11m'``, ``'11'`` (metres) -> metres.
+def parse_length_m(text: str, *, name: str = "length", unit_required: bool = False) -> float:
+    """``'3.2mm'``, ``'0.32cm'``, ``'11m'``, ``'11'`` (metres, unless ``unit_required``) -> metres.
 
     >>> parse_length_m("3.2mm")
     0.0032
+    >>> parse_length_m("3", name="--gsd", unit_required=True)
+    Traceback (most recent call last):
+    ...
+    heritage_survey.errors.ParameterError: parameter '--gsd' is '3'; expected a length with its unit, such as '3mm', '0.3cm' or '0.003m' (a bare number is ambiguous)
     """
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(mm|cm|m)?\s*", str(text))
+    if m and unit_required and m.group(2) is None:
+        raise ParameterError(name, text, "a length with its unit, such as '3mm', '0.3cm' or '0.003m' "
+                             "(a bare number is ambiguous)")
     if not m:
         raise ParameterError(name, text, "a length such as '3.2mm', '1.5cm' or '11m'")
     scale = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, None: 1.0}[m.group(2)]
@@ -56,6 +63,45 @@ def _print(title: str, table: pd.DataFrame) -> None:
         print(table.to_string(index=False) if len(table) else "(none)")
 
 
+#: standoffs a drone survey of a building plausibly flies (metres from the envelope)
+PLAUSIBLE_STANDOFF_M = (3.0, 120.0)
+
+
+def _check_standoff(camera: str, gsd_m: float | None, distance_m: float | None, accepted: bool) -> None:
+    """Refuse a standoff (asked, or set by the GSD) no survey of a building flies, unless
+    the user confirms it with --accept-unusual-standoff."""
+    from .camera import CAMERAS
+
+    if accepted or camera not in CAMERAS:
+        return
+    d = distance_m if distance_m is not None else float(CAMERAS[camera].distance_for_gsd(gsd_m))
+    lo, hi = PLAUSIBLE_STANDOFF_M
+    if not lo <= d <= hi:
+        what = f"--distance {distance_m:g}m" if distance_m is not None else f"--gsd {gsd_m * 1e3:g}mm"
+        raise ParameterError(what.split()[0], what.split()[1],
+                             f"a standoff between {lo:g} m and {hi:g} m from the building ({what} with camera "
+                             f"{camera} means {d:.1f} m); pass --accept-unusual-standoff to plan it anyway")
+
+
+#: options whose value may start with '-' (a western longitude, a southern latitude)
+_COORDINATE_OPTIONS = ("--takeoff", "--anchor")
+
+
+def _join_negative_values(argv: Sequence[str]) -> list[str]:
+    """``--takeoff -123.07,44.05,120`` as ``--takeoff=-123.07,44.05,120``: argparse takes a
+    value that starts with '-' for an option otherwise."""
+    out: list[str] = []
+    it = iter(range(len(argv)))
+    for i in it:
+        tok = argv[i]
+        if tok in _COORDINATE_OPTIONS and i + 1 < len(argv) and re.match(r"^-[0-9.]", argv[i + 1]):
+            out.append(f"{tok}={argv[i + 1]}")
+            next(it, None)
+        else:
+            out.append(tok)
+    return out
+
+
 # ----------------------------------------------------------------------------- subcommands
 
 
@@ -81,10 +127,11 @@ def cmd_plan(a: argparse.Namespace) -> int:
     else:
         anchor = None if a.anchor is None else tuple(float(v) for v in a.anchor.split(","))
         cloud = read_point_cloud(a.cloud, crs=a.crs, anchor=anchor, override_crs=a.override_crs)
-    gsd = parse_length_m(a.gsd, name="--gsd") if a.gsd else None
+    gsd = parse_length_m(a.gsd, name="--gsd", unit_required=True) if a.gsd else None
     dist = parse_length_m(a.distance, name="--distance") if a.distance else None
     if gsd is None and dist is None:
         gsd = 0.003
+    _check_standoff(a.camera, gsd, dist, a.accept_unusual_standoff)
     params = SurveyParams(
         camera=a.camera, gsd_m=gsd, distance_m=dist, baseline_m=a.baseline, side_overlap=a.side_overlap,
         z_min_m=a.z_min, follow_taper=not a.single_radius,
@@ -164,8 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--anchor", help="LON,LAT,H of the origin of a cloud in local ENU metres without CRS")
     pl.add_argument("--override-crs", action="store_true", help="use --crs even where the file says otherwise")
     pl.add_argument("--camera", default="p4rtk", help="camera preset (default p4rtk)")
-    pl.add_argument("--gsd", help="ground sampling distance, e.g. 3.2mm (default 3mm)")
+    pl.add_argument("--gsd", help="ground sampling distance with its unit, e.g. 3.2mm (default 3mm)")
     pl.add_argument("--distance", help="standoff from the envelope instead of a GSD, e.g. 11m")
+    pl.add_argument("--accept-unusual-standoff", action="store_true",
+                    help=f"plan a standoff outside {PLAUSIBLE_STANDOFF_M[0]:g}-{PLAUSIBLE_STANDOFF_M[1]:g} m all the same")
     pl.add_argument("--baseline", type=float, default=2.0, help="chord between stations, metres (default 2)")
     pl.add_argument("--side-overlap", type=float, default=0.64, help="overlap between rings (default 0.64)")
     pl.add_argument("--z-min", type=float, help="lowest ring height above the foot, metres")
@@ -203,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    a = parser.parse_args(argv)
+    a = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     level = [logging.WARNING, logging.INFO, logging.DEBUG][min(a.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:

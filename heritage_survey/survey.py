@@ -353,6 +353,30 @@ class Survey:
         }
         return s
 
+    def __repr__(self) -> str:
+        """One line: the site, its cloud, parts, shots and sorties, and whether it is safe.
+
+        >>> Survey(name="tower")
+        Survey('tower', not planned)
+        """
+        bits = [repr(self.name)]
+        if self.cloud is not None:
+            bits.append(repr(self.cloud))
+        if self.stations is None:
+            bits.append("not planned")
+        else:
+            if self.result is not None:
+                kinds = ", ".join(f"{n} {k}" for n, k in zip(self.surfaces["part"], self.surfaces["kind"]))
+                bits.append(f"parts {kinds}")
+            shots = int((self.stations["shot"] != "transit").sum())
+            n_sorties = len(self.sorties) if self.sorties is not None else 0
+            bits.append(f"{shots} shots in {n_sorties} sorties")
+            if self.violations is not None:
+                bits.append("safe" if self.is_safe else f"{len(self.violations)} safety violations")
+        if self.images is not None:
+            bits.append(f"{len(self.images)} images")
+        return f"Survey({', '.join(bits)})"
+
     # convenient views
     @property
     def parts(self) -> pd.DataFrame | None:

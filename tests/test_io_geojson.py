@@ -39,3 +39,20 @@ def test_nan_gsd_is_null_and_bad_table(tmp_path):
     assert "NaN" not in pst.read_text()
     with pytest.raises(TableError):
         route_geojson(s.drop(columns="z_m"), frame())
+
+
+def test_flight_order_property_is_no_sql_reserved_word(tmp_path):
+    """``order`` breaks OGR attribute filters in QGIS: the property is ``flight_order``,
+    and reads back as the stations table's ``order``."""
+    from heritage_survey.io.geojson import stations_geojson
+    from heritage_survey.plan.route import RouteParams, route_plan
+    from heritage_survey.synthetic.stations import ring_stations as one_ring
+
+    st = route_plan(one_ring(6), RouteParams(takeoff_xyz_m=(40.0, 0.0, 0.0))).stations
+    f = frame()
+    props = [x["properties"] for x in stations_geojson(st, f)["features"]]
+    assert all("flight_order" in p and "order" not in p for p in props)
+    path = write_geojson(st, f, tmp_path, name="ring")[0]
+    back = read_geojson(path)
+    assert "order" in back.columns and "flight_order" not in back.columns
+    assert back["order"].tolist() == sorted(back["order"].tolist())

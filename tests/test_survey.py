@@ -118,6 +118,11 @@ def test_save_and_load_round_trip(tmp_path, cloud):
     np.testing.assert_allclose(t.obstacle_points, s.obstacle_points, atol=1e-4)
     with pytest.raises(FileReadError, match="stations.parquet"):
         Survey.load(tmp_path / "nothing_here")
+    # short reprs: the CRS by name, the parts, shots and sorties, not a PROJJSON dump
+    shots = int((s.stations["shot"] != "transit").sum())
+    assert repr(s) == (f"Survey('twin', PointCloud({len(cloud)} points, EPSG:4547), parts A cone, B cone, "
+                       f"{shots} shots in {len(s.sorties)} sorties, safe)")
+    assert repr(t) == f"Survey('twin', {shots} shots in {len(s.sorties)} sorties, safe)"
 
 
 def test_deterministic(cloud, study_plan):

@@ -29,6 +29,9 @@ __all__ = ["stations_geojson", "route_geojson", "write_geojson", "read_geojson"]
 _NAME_OK = re.compile(r"^[\w\-. ]+$")
 _PROPS = ("shot_id", "waypoint_id", "surface_id", "surface_kind", "line", "station", "shot", "pitch_deg",
           "heading_deg", "h_ellps_m", "distance_m", "gsd_m", "sortie", "order")
+#: property names as written: ``order`` is an SQL reserved word that breaks OGR attribute
+#: filters in QGIS (``"order" > 3`` needs quoting there), so it goes out as ``flight_order``
+_AS_WRITTEN = {"order": "flight_order"}
 
 
 def _jsonable(v: Any) -> Any:
@@ -69,7 +72,7 @@ def stations_geojson(stations: pd.DataFrame, frame: Any) -> dict:
     geo = _sort(_geo(stations, frame))
     feats = []
     for _, r in geo.iterrows():
-        props = {k: _jsonable(r[k]) for k in _PROPS if k in geo.columns}
+        props = {_AS_WRITTEN.get(k, k): _jsonable(r[k]) for k in _PROPS if k in geo.columns}
         feats.append({
             "type": "Feature",
             "geometry": {"type": "Point", "coordinates": [round(float(r.lon), 10), round(float(r.lat), 10),
@@ -111,7 +114,8 @@ def write_geojson(stations: pd.DataFrame, frame: Any, out_dir: str | os.PathLike
 
 def read_geojson(path: str | os.PathLike) -> pd.DataFrame:
     """A GeoJSON FeatureCollection of Points back into a table: ``lon, lat, h_m`` (the
-    third coordinate, NaN when absent) plus the properties."""
+    third coordinate, NaN when absent) plus the properties (``flight_order`` read back as
+    the stations table's ``order``)."""
     src = str(path)
     try:
         d = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -129,6 +133,6 @@ def read_geojson(path: str | os.PathLike) -> pd.DataFrame:
         c = g.get("coordinates") or []
         if len(c) < 2:
             raise FileFormatError(src, f"feature {i}: Point coordinates {c!r} need [lon, lat(, h)]")
-        rows.append(dict(lon=float(c[0]), lat=float(c[1]), h_m=float(c[2]) if len(c) > 2 else np.nan,
-                         **(f.get("properties") or {})))
+        props = {({v: k for k, v in _AS_WRITTEN.items()}).get(k, k): v for k, v in (f.get("properties") or {}).items()}
+        rows.append(dict(lon=float(c[0]), lat=float(c[1]), h_m=float(c[2]) if len(c) > 2 else np.nan, **props))
     return pd.DataFrame(rows)
