@@ -15,7 +15,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from .errors import HeritageSurveyError, ParameterError, UnsafePlanError
+from .errors import FileReadError, HeritageSurveyError, ParameterError, UnsafePlanError
 
 __all__ = ["main", "parse_length_m", "parse_takeoff"]
 
@@ -165,12 +165,43 @@ def cmd_ingest(a: argparse.Namespace) -> int:
     from .io.images_csv import write_images_csv
 
     t = read_images(a.folder, progress=None if not a.quiet else False)
+    if not len(t):
+        raise FileReadError(a.folder, "holds no images (JPEG or TIFF); give the folder the aircraft wrote (DCIM)")
+    readable = t["time"].notna() | t["lon"].notna() | t["make"].astype(str).ne("")
+    if not readable.any():
+        first = t["error"].iloc[0]
+        raise FileReadError(a.folder, f"none of its {len(t)} images could be read (the first: {first}); nothing "
+                            "was written")
     out = Path(a.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_images_csv(t, out)
     bad = int((t["error"] != "").sum())
     print(f"{len(t)} images read, {bad} with errors -> {out}")
     return 0
+
+
+def _check_joined(joined, images: pd.DataFrame, survey, images_path: str) -> None:
+    """Refuse to write fallback pairs when no image joins the plan: say what was compared."""
+    import numpy as np
+
+    from .errors import JoinError
+
+    st = joined.images["match_status"]
+    if len(st) and st.isin(["matched", "duplicate", "reflight", "ambiguous"]).any():
+        return
+    placed = joined.images[["x_m", "y_m", "z_m"]].dropna()
+    plan = survey.frame.to_wgs84(survey.stations[["x_m", "y_m", "z_m"]].to_numpy()[:1])
+    p_lon, p_lat = float(plan["lon"].iloc[0]), float(plan["lat"].iloc[0])
+    where = f"the plan lies at lon {p_lon:.5f}, lat {p_lat:.5f}"
+    lon, lat = float(images["lon"].median()), float(images["lat"].median())
+    swapped = abs(lon - p_lat) < 1 and abs(lat - p_lon) < 1
+    hint = " (longitude and latitude swapped? the table must give longitude first)" if swapped else ""
+    if not len(placed):
+        raise JoinError(f"no image of {images_path} joins the plan: none has a usable position (lon, lat and a "
+                        f"height); {where}{hint}")
+    d = float(np.median(np.linalg.norm(placed.to_numpy(), axis=1)))
+    raise JoinError(f"no image of {images_path} joins the plan: the images lie around lon {lon:.5f}, lat {lat:.5f}, "
+                    f"a median {d / 1000:.1f} km from the plan's origin; {where}{hint}")
 
 
 def cmd_pairs(a: argparse.Namespace) -> int:
@@ -183,6 +214,7 @@ def cmd_pairs(a: argparse.Namespace) -> int:
     s = Survey.load(a.plan_dir)
     images = read_images_csv(a.images)
     joined = join_flown(s.stations, images, s.frame)
+    _check_joined(joined, images, s, a.images)
     pairs = pairs_from_plan(joined.images, s.stations)
     write_pairs(pairs, a.output)
     _print("join", joined.summary)

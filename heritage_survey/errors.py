@@ -108,6 +108,10 @@ class PlanningError(InputError):
     """A flight plan cannot be made with the parameters given."""
 
 
+class JoinError(InputError):
+    """Flown images cannot be joined to the plan at all (another site, swapped coordinates)."""
+
+
 class UnsafePlanError(HeritageSurveyError, ValueError):
     """A plan has safety violations and the caller did not accept them.
 

@@ -48,3 +48,83 @@ def test_western_and_southern_coordinates_need_no_equals_sign():
     assert (t.lon, t.lat, t.h_ellps_m) == (-123.07, -44.05, 120.0)
     # other values starting with '-' are left to argparse
     assert _join_negative_values(["-v", "plan", "x", "-o", "y"]) == ["-v", "plan", "x", "-o", "y"]
+
+
+@pytest.fixture()
+def plan_dir(tmp_path):
+    """A small routed ring's plan folder (no cloud needed)."""
+    from heritage_survey.frame import LocalFrame
+    from heritage_survey.plan.route import RouteParams, route_plan
+    from heritage_survey.survey import Survey
+    from heritage_survey.synthetic.stations import ring_stations
+
+    s = Survey(name="ring")
+    route = route_plan(ring_stations(12), RouteParams(takeoff_xyz_m=(40.0, 0.0, 0.0)))
+    s.stations, s.sorties, s.frame = route.stations, route.sorties, LocalFrame.from_enu(114.3024, 30.5446, 20.0)
+    s.settings = {"name": "ring", "camera": "p4rtk", "safety": {}, "takeoff_xyz_m": [40.0, 0.0, 0.0]}
+    return s.save(tmp_path / "plan"), s
+
+
+def _foreign_csv(tmp_path, survey, lon_shift=0.0, swap=False, columns=("image_name", "lon", "lat", "h_ellps_m")):
+    import pandas as pd
+
+    st = survey.stations[survey.stations["shot"] != "transit"]
+    geo = survey.frame.to_wgs84(st[["x_m", "y_m", "z_m"]].to_numpy())
+    t = pd.DataFrame({"image_name": [f"IMG_{i:04d}.JPG" for i in range(len(st))],
+                      "lon": geo["lon"] + lon_shift, "lat": geo["lat"], "h_ellps_m": geo["h_ellps_m"],
+                      "alt": geo["h_ellps_m"]})
+    if swap:
+        t["lon"], t["lat"] = t["lat"].to_numpy(), t["lon"].to_numpy()
+    f = tmp_path / "other_tool.csv"
+    t[list(columns)].to_csv(f, index=False)
+    return f
+
+
+def test_pairs_reads_a_table_another_tool_wrote(capsys, tmp_path, plan_dir):
+    from heritage_survey.io.images_csv import read_images_csv
+
+    d, s = plan_dir
+    f = _foreign_csv(tmp_path, s)
+    t = read_images_csv(f)
+    assert str(t["time"].dtype) == "datetime64[ns]" and t["time"].isna().all()
+    assert (t["path"] == t["image_name"]).all() and (t["error"] == "").all()
+    rc = main(["pairs", str(d), str(f), "-o", str(tmp_path / "pairs.txt")])
+    out = capsys.readouterr().out
+    assert rc == 0 and (tmp_path / "pairs.txt").read_text().count("\n") > 10 and "pairs ->" in out
+
+
+@pytest.mark.parametrize("columns, says", [
+    (("image_name", "lat", "h_ellps_m"), "missing columns 'lon'"),
+    (("image_name", "lon", "lat", "alt"), "column 'alt' has no stated reference"),
+    (("image_name", "lon", "lat"), "no height column"),
+])
+def test_a_foreign_table_without_what_the_join_needs_is_one_line(capsys, tmp_path, plan_dir, columns, says):
+    d, s = plan_dir
+    f = _foreign_csv(tmp_path, s, columns=columns)
+    rc, err = _run(capsys, ["pairs", str(d), str(f), "-o", str(tmp_path / "pairs.txt")])
+    assert rc == 2 and err.count("\n") == 0 and says in err and str(f) in err
+    assert not (tmp_path / "pairs.txt").exists()
+
+
+@pytest.mark.parametrize("shift, swap, says", [(1.0, False, "km from the plan"), (0.0, True, "swapped")])
+def test_images_that_join_nothing_are_refused_with_what_was_compared(capsys, tmp_path, plan_dir, shift, swap, says):
+    d, s = plan_dir
+    f = _foreign_csv(tmp_path, s, lon_shift=shift, swap=swap)
+    rc, err = _run(capsys, ["pairs", str(d), str(f), "-o", str(tmp_path / "pairs.txt")])
+    assert rc == 2 and err.count("\n") == 0
+    assert "no image of" in err and "joins the plan" in err and says in err and "the plan lies at lon 114." in err
+    assert not (tmp_path / "pairs.txt").exists()
+
+
+def test_ingest_of_a_folder_without_readable_images_exits_non_zero(capsys, tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    rc, err = _run(capsys, ["ingest", str(empty), "-o", str(tmp_path / "images.csv"), "-q"])
+    assert rc == 2 and "holds no images" in err
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "a.jpg").write_bytes(b"not a photo")
+    (junk / "b.JPG").write_bytes(b"")
+    rc, err = _run(capsys, ["ingest", str(junk), "-o", str(tmp_path / "images.csv"), "-q"])
+    assert rc == 2 and "none of its 2 images could be read" in err and err.count("\n") == 0
+    assert not (tmp_path / "images.csv").exists()

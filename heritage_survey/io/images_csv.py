@@ -37,9 +37,46 @@ def write_images_csv(images: pd.DataFrame, path: str | os.PathLike) -> Path:
     return write_bytes_atomically(out, text.encode("utf-8"))
 
 
+#: the least a table from another tool must have; the other columns of the schema are filled
+FOREIGN_REQUIRED = ("image_name", "lon", "lat")
+#: a height the join can place an image with: one of these
+FOREIGN_HEIGHTS = ("h_ellps_m", "abs_alt_m", "rel_alt_m")
+
+
+def _fill_foreign(df: pd.DataFrame, p: Path) -> pd.DataFrame:
+    """A table written by another tool (``image_name, lon, lat, h_ellps_m`` and perhaps
+    ``time``, ``gimbal_pitch_deg``, ``gimbal_yaw_deg``, ...) with the schema's optional
+    and required columns filled: ``path`` = the name, no time, no angles, ``error`` "".
+    A column named ``alt`` is refused: its reference (ellipsoid or sea level) decides a
+    height 15 to 50 m apart, so it must be named."""
+    missing = [c for c in FOREIGN_REQUIRED if c not in df.columns]
+    if missing:
+        raise TableError(f"images table ({p}): missing columns {', '.join(map(repr, missing))}; an images table "
+                         f"needs at least {', '.join(FOREIGN_REQUIRED)} and a height ({' or '.join(FOREIGN_HEIGHTS)})")
+    if "alt" in df.columns and not any(c in df.columns for c in FOREIGN_HEIGHTS):
+        raise TableError(f"images table ({p}): column 'alt' has no stated reference; name it h_ellps_m (WGS84 "
+                         "ellipsoidal height), or abs_alt_m with alt_ref 'above sea level', or rel_alt_m (above "
+                         "the take-off point)")
+    if not any(c in df.columns for c in FOREIGN_HEIGHTS):
+        raise TableError(f"images table ({p}): no height column; give one of {', '.join(FOREIGN_HEIGHTS)}")
+    out = df.copy()
+    for c in IMAGES.required:
+        if c not in out.columns:
+            out[c] = {"path": out["image_name"], "error": ""}.get(c, "" if IMAGES.dtypes[c] == "object" else None)
+    if "abs_alt_m" in out.columns and "alt_ref" not in out.columns:
+        raise TableError(f"images table ({p}): column 'abs_alt_m' needs 'alt_ref' beside it ('above sea level' or "
+                         "'above ellipsoid')")
+    return out
+
+
 def read_images_csv(path: str | os.PathLike) -> pd.DataFrame:
-    """Read an images table written by :func:`write_images_csv` (or ``heritage-survey
-    ingest``), with the schema's dtypes restored.
+    """Read an images table written by :func:`write_images_csv` (``heritage-survey
+    ingest``) or by another tool, with the schema's dtypes restored.
+
+    A table from another tool needs ``image_name``, ``lon``, ``lat`` and a height
+    (``h_ellps_m``, ``abs_alt_m`` with ``alt_ref``, or ``rel_alt_m``); ``time``,
+    ``gimbal_pitch_deg``, ``gimbal_yaw_deg`` and the rest are used where present and
+    filled where not (``path`` = the name, no time, no angles).
 
     Raises
     ------
@@ -71,10 +108,7 @@ def read_images_csv(path: str | os.PathLike) -> pd.DataFrame:
         df = pd.read_csv(io.BytesIO(raw), dtype={c: str for c in IMAGES.names})
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise FileFormatError(p, f"not a readable CSV ({str(exc).splitlines()[0]})") from None
-    missing = [c for c in IMAGES.required if c not in df.columns]
-    if missing:
-        raise TableError(f"images table ({p}): missing columns {', '.join(map(repr, missing))}; "
-                         f"an images table needs {', '.join(IMAGES.required)}")
+    df = _fill_foreign(df, p)
     out: dict[str, pd.Series] = {}
     for name in df.columns:
         dtype = IMAGES.dtypes.get(name)
