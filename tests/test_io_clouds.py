@@ -473,3 +473,28 @@ def test_truncated_las(tmp_path: Path) -> None:
     with pytest.raises(FileFormatError, match=re.escape(str(bad))):
         read_point_cloud(bad)
     assert os.path.getsize(good) > 200
+
+
+@pytest.mark.parametrize("suffix, ascii", [(".ply", False), (".ply", True), (".pcd", True), (".pcd", False)])
+def test_a_truncated_ply_or_pcd_is_refused_with_the_rows_read(tmp_path, suffix, ascii):
+    """open3d fills a truncated file's missing rows with (0, 0, 0) and says so only on
+    stderr: the reader compares the header's count with the data and refuses."""
+    import open3d as o3d
+
+    from heritage_survey.io.clouds import read_point_cloud as read
+
+    pts = np.random.default_rng(0).normal(size=(100, 3)) + [500000.0, 4000000.0, 10.0]
+    pc = o3d.geometry.PointCloud()
+    pc.points = o3d.utility.Vector3dVector(pts)
+    f = tmp_path / f"cloud{suffix}"
+    o3d.io.write_point_cloud(str(f), pc, write_ascii=ascii)
+    read(f, crs="EPSG:32650")  # whole: reads
+    data = f.read_bytes()
+    cut = tmp_path / f"cut{suffix}"
+    if ascii:  # drop the last 40 lines
+        cut.write_bytes(b"\n".join(data.rstrip(b"\n").split(b"\n")[:-40]) + b"\n")
+    else:  # drop the last 40 records of 3 values
+        size = 8 if suffix == ".ply" else 4
+        cut.write_bytes(data[: len(data) - 40 * 3 * size])
+    with pytest.raises(FileFormatError, match=r"header promises 100 points, the data holds 60"):
+        read(cut, crs="EPSG:32650")

@@ -165,6 +165,77 @@ def _ply_header(path: Path) -> list[str]:
     return head[:end].decode("ascii", errors="replace").splitlines()
 
 
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def _data_lines(data: bytes) -> int:
+    """Non-empty lines of an ASCII body."""
+    return sum(1 for line in data.splitlines() if line.strip())
+
+
+def _ply_promised(path: Path) -> tuple[int, int] | None:
+    """(points the header promises, points the body holds) of a PLY whose first element is
+    its vertices (None where the layout cannot be checked: vertex lists, other first elements)."""
+    raw = path.read_bytes()
+    end = raw.find(b"end_header")
+    body = raw[raw.index(b"\n", end) + 1:]
+    lines = raw[:end].decode("ascii", errors="replace").splitlines()
+    fmt = next((ln.split()[1] for ln in lines if ln.startswith("format ")), "")
+    elements: list[tuple[str, int, list[str]]] = []
+    for ln in lines:
+        w = ln.split()
+        if w[:1] == ["element"] and len(w) >= 3:
+            elements.append((w[1], int(w[2]) if w[2].isdigit() else -1, []))
+        elif w[:1] == ["property"] and elements:
+            elements[-1][2].append(" ".join(w[1:]))
+    if not elements or elements[0][0] != "vertex" or elements[0][1] < 0:
+        return None
+    n, props = elements[0][1], elements[0][2]
+    if fmt == "ascii":
+        return n, min(n, _data_lines(body))
+    if any(pr.startswith("list") for pr in props) or not all(pr.split()[0] in _PLY_SIZES for pr in props):
+        return None
+    rec = sum(_PLY_SIZES[pr.split()[0]] for pr in props)
+    return n, min(n, len(body) // rec) if rec else n
+
+
+def _pcd_promised(path: Path) -> tuple[int, int] | None:
+    """(points the header promises, points the body holds) of an ASCII or binary PCD."""
+    raw = path.read_bytes()
+    m = re.search(rb"^DATA[ \t]+(\w+)[^\n]*\n", raw, re.MULTILINE)
+    if not m:
+        return None
+    head = raw[:m.start()].decode("ascii", errors="replace")
+    body = raw[m.end():]
+    pts = re.search(r"^POINTS[ \t]+(\d+)", head, re.MULTILINE)
+    if not pts:
+        return None
+    n = int(pts.group(1))
+    kind = m.group(1).decode()
+    if kind == "ascii":
+        return n, min(n, _data_lines(body))
+    if kind == "binary":
+        size = re.search(r"^SIZE[ \t]+(.+)$", head, re.MULTILINE)
+        count = re.search(r"^COUNT[ \t]+(.+)$", head, re.MULTILINE)
+        if not size:
+            return None
+        sizes = [int(v) for v in size.group(1).split()]
+        counts = [int(v) for v in count.group(1).split()] if count else [1] * len(sizes)
+        rec = sum(a * b for a, b in zip(sizes, counts))
+        return n, min(n, len(body) // rec) if rec else n
+    return None  # binary_compressed: open3d checks its own sizes
+
+
+def _check_complete(path: Path, promised: tuple[int, int] | None, fmt: str) -> None:
+    """Refuse a file whose body holds fewer points than its header promises: open3d fills
+    the missing rows with (0, 0, 0) and says so only on stderr."""
+    if promised is not None and promised[1] < promised[0]:
+        n, got = promised
+        raise FileFormatError(path, f"truncated or corrupt {fmt}: the header promises {n} points, the data holds "
+                              f"{got}; nothing was read (re-export the cloud)")
+
+
 def _o3d_read(path: Path, fmt: str) -> tuple[Any, bool]:
     import open3d as o3d
 
@@ -189,6 +260,7 @@ def _o3d_colors(pc: Any, path: Path, fmt: str) -> np.ndarray | None:
 
 def _read_ply(path: Path) -> _Raw:
     header = _ply_header(path)
+    _check_complete(path, _ply_promised(path), "PLY")
     pc, f32 = _o3d_read(path, "PLY")
     crs = anchor = None
     for line in header:
@@ -214,6 +286,7 @@ def _read_pcd(path: Path) -> _Raw:
         head = fh.read(1 << 12)
     if not re.search(rb"^(#[^\n]*\n|\s*\n)*VERSION|^\s*FIELDS", head, re.MULTILINE) or b"DATA" not in head:
         raise FileFormatError(path, f"not a PCD file (no VERSION/FIELDS/DATA header); expected {_VALID}")
+    _check_complete(path, _pcd_promised(path), "PCD")
     pc, f32 = _o3d_read(path, "PCD")
     return _Raw(xyz=pc.point.positions.numpy().astype(np.float64), colors=_o3d_colors(pc, path, "PCD"), float32=f32)
 
