@@ -498,3 +498,21 @@ def test_a_truncated_ply_or_pcd_is_refused_with_the_rows_read(tmp_path, suffix, 
         cut.write_bytes(data[: len(data) - 40 * 3 * size])
     with pytest.raises(FileFormatError, match=r"header promises 100 points, the data holds 60"):
         read(cut, crs="EPSG:32650")
+
+
+@pytest.mark.parametrize("offset, says", [((3.0e6, 0.0), "outside the area of use of CGCS2000"),
+                                          ((1e9, 1e9), "cannot be placed in CGCS2000")])
+def test_a_cloud_outside_its_crs_area_of_use_is_refused(tmp_path, offset, says):
+    """A cloud 3,000 km east of EPSG:4547's zone was planned; one at 1e9 gave a ProjError
+    traceback. Both are one CRSError naming the CRS's area; with override_crs only a warning."""
+    from heritage_survey.io.clouds import read_point_cloud as read
+
+    rng = np.random.default_rng(0)
+    xyz = rng.normal(size=(50, 3)) + [500000.0 + offset[0], 3380000.0 + offset[1], 20.0]
+    f = tmp_path / "far.xyz"
+    np.savetxt(f, xyz, fmt="%.3f")
+    with pytest.raises(CRSError, match=says) as err:
+        read(f, crs="EPSG:4547")
+    assert "112.5 to 115.5" in str(err.value) and "--crs" in str(err.value)
+    np.savetxt(f, xyz - [offset[0], offset[1], 0.0], fmt="%.3f")
+    assert len(read(f, crs="EPSG:4547")) == 50  # where it belongs: read

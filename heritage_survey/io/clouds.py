@@ -456,7 +456,63 @@ def read_point_cloud(
             "%s: coordinates are stored as float32: at magnitudes up to %.6g the step between "
             "representable values is %.3g (precision is limited to about that)", p, mag, step,
         )
+    if use_crs is not None:
+        check_area_of_use(xyz, use_crs, str(p), strict=not override_crs)
     return PointCloud(xyz, crs=use_crs, colors=raw.colors, anchor=use_anchor, source=str(p))
+
+
+#: how far (degrees) a cloud may reach beyond its CRS's area of use (zones overlap at their edges)
+AREA_OF_USE_MARGIN_DEG = 2.0
+
+
+def check_area_of_use(xyz: np.ndarray, crs: pyproj.CRS, where: str, *, strict: bool = True) -> None:
+    """Refuse coordinates that lie outside the CRS's area of use (more than
+    :data:`AREA_OF_USE_MARGIN_DEG` beyond it), or that the CRS cannot place at all: a
+    cloud in the wrong CRS, or with the wrong zone, is planned on the wrong side of the
+    world otherwise. With ``strict=False`` (the user overrode the file's CRS) it only warns.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> check_area_of_use(np.array([[500000.0, 3380000.0, 20.0]]), pyproj.CRS("EPSG:4547"), "a.ply")
+    >>> check_area_of_use(np.array([[3500000.0, 3380000.0, 20.0]]), pyproj.CRS("EPSG:4547"), "a.ply")
+    Traceback (most recent call last):
+    ...
+    heritage_survey.errors.CRSError: a.ply: the cloud lies at lon 143.50, lat 27.16, outside the area of use of CGCS2000 / 3-degree Gauss-Kruger CM 114E (China - onshore between 112°30'E and 115°30'E.: lon 112.5 to 115.5, lat 21.52 to 45.45); check the CRS (--crs) or the coordinates
+    """
+    aou = crs.area_of_use
+    ok = np.isfinite(xyz).all(axis=1)
+    if aou is None or crs.is_geocentric or not ok.any():
+        return  # (NaN rows are reported by PointCloud)
+    lo, hi = xyz[ok, :2].min(axis=0), xyz[ok, :2].max(axis=0)
+    cx, cy = np.array([lo[0], hi[0], lo[0], hi[0], (lo[0] + hi[0]) / 2]), np.array([lo[1], lo[1], hi[1], hi[1],
+                                                                                      (lo[1] + hi[1]) / 2])
+    if crs.is_geographic:
+        lon, lat = cx, cy
+    else:
+        try:
+            t = pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+            with np.errstate(all="ignore"):
+                lon, lat = (np.asarray(v, dtype=float) for v in t.transform(cx, cy))
+        except pyproj.exceptions.ProjError:
+            lon = lat = np.full(5, np.nan)
+    area = aou.name if len(aou.name) <= 70 else aou.name[:67].rstrip() + "..."
+    place = f"the area of use of {crs.name} ({area}: lon {aou.west:g} to {aou.east:g}, lat {aou.south:g} to {aou.north:g})"
+
+    def refuse(msg: str) -> None:
+        if strict:
+            raise CRSError(msg)
+        logger.warning("%s", msg)
+
+    if not (np.isfinite(lon).all() and np.isfinite(lat).all()):
+        return refuse(f"{where}: coordinates from ({lo[0]:.6g}, {lo[1]:.6g}) to ({hi[0]:.6g}, {hi[1]:.6g}) cannot be "
+                       f"placed in {crs.name}: they lie far outside {place}; check the CRS (--crs) or the coordinates")
+    m = AREA_OF_USE_MARGIN_DEG
+    west, east = aou.west, aou.east if aou.east >= aou.west else aou.east + 360.0
+    lon_c = np.where(lon < west - m, lon + 360.0, lon) if aou.east < aou.west else lon
+    if (lon_c < west - m).any() or (lon_c > east + m).any() or (lat < aou.south - m).any() or (lat > aou.north + m).any():
+        refuse(f"{where}: the cloud lies at lon {lon[4]:.2f}, lat {lat[4]:.2f}, outside {place}; check the "
+                       "CRS (--crs) or the coordinates")
 
 
 def read_point_labels(path: str | os.PathLike[str], name: str = "part") -> np.ndarray | None:
