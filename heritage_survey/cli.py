@@ -164,6 +164,8 @@ def cmd_ingest(a: argparse.Namespace) -> int:
     from .io.exif import read_images
     from .io.images_csv import write_images_csv
 
+    if Path(a.output).is_dir():
+        raise FileReadError(a.output, "is a folder; give the CSV file to write (-o images.csv)")
     t = read_images(a.folder, progress=None if not a.quiet else False)
     if not len(t):
         raise FileReadError(a.folder, "holds no images (JPEG or TIFF); give the folder the aircraft wrote (DCIM)")

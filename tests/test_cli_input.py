@@ -128,3 +128,18 @@ def test_ingest_of_a_folder_without_readable_images_exits_non_zero(capsys, tmp_p
     rc, err = _run(capsys, ["ingest", str(junk), "-o", str(tmp_path / "images.csv"), "-q"])
     assert rc == 2 and "none of its 2 images could be read" in err and err.count("\n") == 0
     assert not (tmp_path / "images.csv").exists()
+
+
+def test_outputs_that_are_files_or_folders_are_one_line_errors(capsys, tmp_path, plan_dir, small_cloud):
+    d, s = plan_dir
+    a_file = tmp_path / "taken.txt"
+    a_file.write_text("keep me")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc, err = _run(capsys, ["plan", str(small_cloud), "--anchor", "114.3,30.5,20", "-o", str(a_file)])
+    assert rc == 2 and err.count("\n") == 0 and "is a file, not a folder" in err
+    rc, err = _run(capsys, ["export", str(d), "--format", "geojson", "-o", str(a_file)])
+    assert rc == 2 and err.count("\n") == 0 and "is a file, not a folder" in err
+    rc, err = _run(capsys, ["ingest", str(tmp_path), "-o", str(tmp_path), "-q"])
+    assert rc == 2 and err.count("\n") == 0 and "is a folder" in err
+    assert a_file.read_text() == "keep me"
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no temporary files left

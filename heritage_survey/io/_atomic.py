@@ -13,9 +13,22 @@ import tempfile
 from pathlib import Path
 from typing import BinaryIO, Callable, Mapping
 
+from ..errors import FileReadError
+
 __all__ = ["write_atomically", "write_bytes_atomically", "write_files_atomically"]
 
 log = logging.getLogger(__name__)
+
+
+def _check_target(target: Path) -> None:
+    """A target that is a folder, or under a file, is refused before anything is written."""
+    if target.is_dir():
+        raise FileReadError(target, "is a folder; give a file name to write")
+    for up in target.parents:
+        if up.exists():
+            if not up.is_dir():
+                raise FileReadError(up, "is a file, not a folder: give a folder to write into")
+            break
 
 
 def _temp_beside(target: Path) -> tuple[int, Path]:
@@ -77,6 +90,8 @@ def write_files_atomically(files: Mapping[Path, bytes | Callable[[BinaryIO], obj
     >>> [p.name for p in write_files_atomically({d / "a.txt": b"x", d / "b.txt": b"y"})]
     ['a.txt', 'b.txt']
     """
+    for target in files:
+        _check_target(Path(target))
     temps: list[tuple[Path, Path]] = []
     try:
         for target, data in files.items():
