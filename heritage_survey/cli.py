@@ -142,8 +142,17 @@ def cmd_plan(a: argparse.Namespace) -> int:
     _print("parts", s.parts[["name", "n_points", "z_min_m", "z_max_m"]])
     _print("surfaces", s.surfaces)
     _print("sorties", s.sorties)
-    _print("safety violations", s.violations)
+    if s.is_safe:
+        _print("safety violations", s.violations)
+    else:
+        from .safety import violations_summary
+
+        counts, worst = violations_summary(s.violations)
+        _print(f"safety violations: {len(s.violations)} (violations.csv in the plan folder lists them all)", counts)
+        _print("the worst five", worst)
     print(f"\nplan written to {a.output}")
+    if not s.is_safe:
+        print("exit code 1: the plan has safety violations; export refuses it (unless --accept-violations)")
     return 0 if s.is_safe else 1
 
 
@@ -239,7 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0)
     d.set_defaults(func=cmd_demo)
 
-    pl = sub.add_parser("plan", help="plan a survey from a coarse point cloud")
+    pl = sub.add_parser("plan", help="plan a survey from a coarse point cloud (exit 1: written, but with safety "
+                        "violations)")
     pl.add_argument("cloud", help="PLY, PCD, XYZ/TXT, LAS or LAZ")
     pl.add_argument("--crs", help="the cloud's CRS (EPSG:xxxx, WKT, PROJ) when the file has none")
     pl.add_argument("--anchor", help="LON,LAT,H of the origin of a cloud in local ENU metres without CRS")

@@ -584,3 +584,25 @@ def ensure_safe(stations: pd.DataFrame, obstacles: Obstacles | None,
                          for r in v.head(3).itertuples())
         more = f" and {len(v) - 3} more" if len(v) > 3 else ""
         raise UnsafePlanError(f"plan is unsafe: {len(v)} violation(s): {head}{more}", violations=v)
+
+
+def violations_summary(violations: pd.DataFrame, worst: int = 5) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """What a surveyor reads of a violations table (:func:`check_plan`): the count per
+    rule, and the ``worst`` violations (farthest from their limit).
+
+    Examples
+    --------
+    >>> v = pd.DataFrame({"item": ["a", "b", "c"], "rule": ["clearance", "clearance", "min height"],
+    ...                   "value": [1.0, 4.0, 20.0], "limit": [5.0, 5.0, 30.0]})
+    >>> counts, top = violations_summary(v, worst=2)
+    >>> counts.to_dict("records"), top["item"].tolist()
+    ([{'rule': 'clearance', 'violations': 2}, {'rule': 'min height', 'violations': 1}], ['c', 'a'])
+    """
+    counts = (violations.groupby("rule", sort=True).size().rename("violations").reset_index()
+              if len(violations) else pd.DataFrame({"rule": [], "violations": []}))
+    if not len(violations):
+        return counts, violations
+    miss = (pd.to_numeric(violations["value"], errors="coerce") - pd.to_numeric(violations["limit"], errors="coerce")).abs()
+    top = violations.assign(_miss=miss).sort_values(["_miss", "item"], ascending=[False, True], kind="stable")
+    return counts, top.drop(columns="_miss").head(worst).reset_index(drop=True)
+

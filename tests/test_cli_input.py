@@ -143,3 +143,18 @@ def test_outputs_that_are_files_or_folders_are_one_line_errors(capsys, tmp_path,
     assert rc == 2 and err.count("\n") == 0 and "is a folder" in err
     assert a_file.read_text() == "keep me"
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # no temporary files left
+
+
+def test_an_unsafe_plan_prints_a_summary_not_every_row(capsys, small_cloud, tmp_path):
+    import pandas as pd
+
+    rc = main(["plan", str(small_cloud), "--anchor", "114.3,30.5,20", "--distance", "6m", "--max-height", "10",
+               "-o", str(tmp_path / "p")])
+    out = capsys.readouterr().out
+    assert rc == 1
+    v = pd.read_csv(tmp_path / "p" / "violations.csv")
+    assert len(v) > 5
+    assert f"== safety violations: {len(v)} (violations.csv" in out and "== the worst five" in out
+    block = out.split("== the worst five")[1].split("\n\n")[0].strip().splitlines()
+    assert len(block) == 1 + 5  # a header and five rows
+    assert "exit code 1: the plan has safety violations" in out
