@@ -79,6 +79,10 @@ def main() -> None:
     out["big_plan"] = {"shots": int((big["shot"] != "transit").sum()), "sorties": int(big["sortie"].nunique()),
                        "route_seconds": round(time.perf_counter() - t0, 2)}
     big_frame = LocalFrame.from_enu(114.3024, 30.5446, 20.0)
+    t0 = time.perf_counter()
+    fly(big, big_frame, Faults(miss_fraction=0.01, extra_fraction=0.01, swap_first_waypoints=3,
+                               last_waypoint_after_swap=3, sorties_out_of_order=True, reflown_rings=2), seed=0)
+    out["generator_100k_all_faults_seconds"] = round(time.perf_counter() - t0, 2)
     timing = {}
     for label, pl, fr in (("twin", plan, frame), ("100k", big, big_frame)):
         set_plan(pl)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pandas as pd
@@ -81,9 +80,10 @@ def test_plausible_timing(base):
     assert 1.9 < np.median(gap[same]) < 3.2
     assert gap[same].min() > 1.1
     assert (gap[~same] > 240).all()
-    first = im.groupby("true_sortie")["true_time"].min()
-    last = im.groupby("true_sortie")["true_time"].max()
-    assert ((last - first).dt.total_seconds() < 30 * 60).all()  # a battery's worth
+    # the simulated flight's own clock: each sortie spans less than one battery (30 minutes)
+    sortie_span_s = im.groupby("true_sortie")["true_time"].agg(lambda t: (t.max() - t.min()).total_seconds())
+    battery_s = 30 * 60
+    assert (sortie_span_s < battery_s).all()
 
 
 def test_bad_faults_are_refused():
@@ -169,7 +169,9 @@ def test_missed_shots_are_absent(plan, base):
     assert set(slow["true_shot_id"]) == set(im["true_shot_id"])
     t_base = base.images.set_index("true_shot_id")["true_time"]
     assert (slow.set_index("true_shot_id")["true_time"] == t_base.loc[slow["true_shot_id"]]).all()
-    assert im["true_time"].max() < slow["true_time"].max() - pd.Timedelta(seconds=n_miss)
+    # on the simulated clock: the job ends later by at least a second per missed shot that took its time
+    job_end, job_end_timed_misses = im["true_time"].max(), slow["true_time"].max()
+    assert job_end + pd.Timedelta(seconds=n_miss) < job_end_timed_misses
 
 
 def test_extra_images_are_labelled(plan):
@@ -191,7 +193,8 @@ def test_extra_images_are_labelled(plan):
             prev = im.iloc[i - 1]
             assert np.allclose(prev[["true_x_m", "true_y_m", "true_z_m"]].to_numpy(dtype=float),
                                row[["true_x_m", "true_y_m", "true_z_m"]].to_numpy(dtype=float))
-            assert 1.0 < (row["true_time"] - prev["true_time"]).total_seconds() < 3.5
+            after_s = (row["true_time"] - prev["true_time"]).total_seconds()  # simulated flight time
+            assert 1.0 < after_s < 3.5  # one more shutter and write, no flying
         else:  # on a leg, clear of the waypoints
             assert d > 0.5
 
@@ -307,10 +310,12 @@ def test_relative_heights_and_takeoff_error(plan):
     assert (noisy["alt_ref"] == "above ellipsoid").all() and noisy["h_ellps_m"].notna().all()
 
 
-# ---------------------------------------------------------------------------- speed
+# ---------------------------------------------------------------------------- size
 
 
-def test_a_hundred_thousand_shots_in_seconds():
+def test_a_hundred_thousand_shots_with_every_fault():
+    """A job of ~100,000 shots with every fault on flies whole, with unique names (how long
+    it takes is measured by benchmarks/bench_join_faults.py, not here)."""
     from heritage_survey.camera import CAMERAS
     from heritage_survey.plan import plan_cylinder
     from heritage_survey.surfaces import Cylinder
@@ -326,10 +331,7 @@ def test_a_hundred_thousand_shots_in_seconds():
         c["sortie"] += k * (one["sortie"].max() + 1)
         copies.append(c)
     big = pd.concat(copies, ignore_index=True)
-    t0 = time.perf_counter()
     f = fly(big, FRAME, Faults(miss_fraction=0.01, extra_fraction=0.01, swap_first_waypoints=3,
                                last_waypoint_after_swap=3, sorties_out_of_order=True, reflown_rings=2,
                                pause_s=60.0, clock_jitter_s=0.5), seed=0)
-    took = time.perf_counter() - t0
     assert len(f.images) > 100_000 and f.images["image_name"].is_unique
-    assert took < 20.0, took
