@@ -229,9 +229,18 @@ def _surface_row(name: str, s: Any) -> dict:
     return row
 
 
-def default_route(surfaces: pd.DataFrame, p: SurveyParams) -> RouteParams:
-    r = surfaces.filter(like="radius").max(axis=None, skipna=True)
-    r = float(r) if np.isfinite(r) else 20.0
+def default_route(surfaces: pd.DataFrame, p: SurveyParams, parts: pd.DataFrame | None = None) -> RouteParams:
+    """Take-off on the ground along local +x, 20 m beyond the widest envelope (a building of
+    planes only: beyond its parts' footprint) plus the standoff."""
+    radii = surfaces.filter(like="radius")
+    if radii.shape[1]:
+        r = float(radii.max(axis=None, skipna=True))
+    elif parts is not None and len(parts):  # planes only: the farthest corner of the parts' boxes
+        r = float(np.hypot(parts[["x_min_m", "x_max_m"]].abs().max(axis=None),
+                           parts[["y_min_m", "y_max_m"]].abs().max(axis=None)))
+    else:
+        r = float("nan")
+    r = r if np.isfinite(r) else 20.0
     d = p.distance_m if p.distance_m is not None else float(p.camera.distance_for_gsd(p.gsd_m))
     return RouteParams(takeoff_xyz_m=(r + d + 20.0, 0.0, 0.0))
 
@@ -291,7 +300,7 @@ def plan_survey(cloud: PointCloud, params: SurveyParams | None = None, *, frame:
         # a tilted (pca) frame: the gimbal pitch is the elevation above the true horizontal
         stations = stations.assign(pitch_deg=fr.pitch_deg(stations[["dir_x", "dir_y", "dir_z"]].to_numpy()))
         p.camera.check_pitch(stations["pitch_deg"].to_numpy(), what=stations["shot_id"].tolist())
-    rp = p.route or default_route(surfaces_t, p)
+    rp = p.route or default_route(surfaces_t, p, seg.parts)
     route = route_plan(stations, rp, obstacles=obstacles, clearance_m=p.safety.clearance_m,
                        min_height_m=p.safety.min_height_m)
     safety = p.safety

@@ -175,3 +175,19 @@ def test_a_part_whose_axis_lies_flat_is_planned_from_its_plane_fit():
     fit = fit_surface(xyz, axis_hint=(0, 0, 1))
     assert fit.kind == "cylinder"
     assert isinstance(plannable_surface("V", fit), Plane)
+
+
+@pytest.mark.slow
+def test_a_building_of_planes_only_is_planned(shared_data):
+    """City3D building 8 fits as planes only: the default take-off came from the surfaces'
+    radii and raised ValueError('no types given'); it now comes from the parts' footprint."""
+    from heritage_survey.io.clouds import read_point_cloud
+
+    cloud = read_point_cloud(shared_data / "clouds" / "city3d" / "8.ply", anchor=(114.3, 30.5, 20.0))
+    s = Survey.plan(cloud)
+    assert set(s.surfaces["kind"]) == {"plane"}
+    assert (s.stations["shot"] != "transit").sum() > 0 and s.is_safe
+    take = np.array(s.settings["takeoff_xyz_m"])
+    parts = s.parts
+    reach = np.hypot(parts[["x_min_m", "x_max_m"]].abs().max(axis=None), parts[["y_min_m", "y_max_m"]].abs().max(axis=None))
+    assert take[0] > reach  # outside the building
