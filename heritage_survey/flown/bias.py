@@ -93,3 +93,21 @@ def offset_candidates(p: np.ndarray, pitch: np.ndarray, plan: PlanArrays, *, sd_
             votes.append(float(sm[tuple(g)]))
     out = [OffsetCandidate(c, v, _score(pp, pit, plan, c, sd_h, sd_v)) for c, v in zip(cands, votes)]
     return sorted(out, key=lambda c: -c.score)
+
+
+def constant_offset(p: np.ndarray, pitch: np.ndarray, plan: PlanArrays, *, sd_h: float, sd_v: float,
+                    margin: float, checks: list) -> np.ndarray | None:
+    """The constant offset to remove from a flight, or None: the best candidate, where it
+    is not zero and explains the flight better than none by more than ``margin``; the
+    finding is added to ``checks``."""
+    cands = offset_candidates(p, pitch, plan, sd_h=sd_h, sd_v=sd_v)
+    zero = next(c for c in cands if not np.any(c.offset_m))
+    best = cands[0]
+    gain = best.score - zero.score
+    if not np.any(best.offset_m) or gain <= margin:
+        return None
+    b = best.offset_m
+    checks.append(("constant offset", len(p), f"flown minus planned (local x, y, z) {b[0]:+.2f}, {b[1]:+.2f}, "
+                   f"{b[2]:+.2f} m removed (log-likelihood +{gain:.0f} over none)"))
+    return b
+

@@ -249,7 +249,7 @@ class _Segment:
 
 
 def align_segment(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, rel: np.ndarray, plan: PlanArrays,
-                  noise: Noise, clock: Clock | None, costs: Costs, gate_m: float, viterbi: bool = False) -> Posterior:
+                  noise: Noise, clock: Clock | None, costs: Costs, gate_m: float) -> Posterior:
     """Forward-backward over one segment's images (in time order); see the module."""
     seg = _Segment(p, pitch, t, rel, plan, noise, clock, gate_m)
     n, M, S = len(p), len(plan.q), costs.max_skip
@@ -322,9 +322,6 @@ def align_segment(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, rel: np.ndarr
         ck_j, ck_k, par, lp, val = ck_j[fin], ck_k[fin], par[fin], lp[fin], val[fin]
         key = (ck_j + 1) * (n + 1) + (ck_k + 1)
         uk, alpha, inv = _group_logsumexp(key, val)
-        if viterbi:
-            alpha = np.full(uk.size, -np.inf)
-            np.maximum.at(alpha, inv, val)
         cj, ckk = uk // (n + 1) - 1, uk % (n + 1) - 1
         # prune: within `prune` of the best, at most `beam` (half kept for matches of i)
         keep = alpha >= alpha.max() - costs.prune

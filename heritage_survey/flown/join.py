@@ -59,13 +59,15 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from .bias import offset_candidates
+from .bias import constant_offset
+from .hmm import PlanArrays
 from .sequence import (_col, _match_sequence, _plan_arrays, _resolve_duplicates, _sequence_order, _stats,
                        _white_noise)
 from .._checks import integer, number, positive, require
@@ -133,8 +135,6 @@ class JoinParams:
     gap_s
         Sequence method: an image gap longer than this can be a battery change (a planned
         sortie change costs nothing there).
-    time_cap
-        Sequence method: most a single step's time misfit costs (pauses, wind).
     min_confidence
         A match whose posterior probability (sequence) or likelihood share among the
         waypoints within tolerance (position) is below this is ``ambiguous``, with its
@@ -169,7 +169,6 @@ class JoinParams:
     use_times: bool = True
     route: RouteParams | None = None
     gap_s: float = 60.0
-    time_cap: float = 100.0
     min_confidence: float = 0.999
     offset_margin: float = 10.0
     alias_margin: float = 10.0
@@ -187,7 +186,7 @@ class JoinParams:
         for name in ("position_tolerance_m", "pitch_tolerance_deg", "gnss_white_sd_m"):
             positive(name, getattr(self, name), allow_none=True, where=w)
         number("takeoff_h_ellps_m", self.takeoff_h_ellps_m, allow_none=True, where=w)
-        for name in ("position_grade", "gnss_sd_m", "drift_time_s", "max_offset_m", "gap_s", "time_cap"):
+        for name in ("position_grade", "gnss_sd_m", "drift_time_s", "max_offset_m", "gap_s"):
             positive(name, getattr(self, name), where=w)
         positive("offset_margin", self.offset_margin, where=w)
         positive("alias_margin", self.alias_margin, where=w)
@@ -251,6 +250,12 @@ class _Plan:
     tree: cKDTree
     t_plan: np.ndarray  # (M,) planned flight time of each shot, s from its sortie's start
     sortie: np.ndarray  # (M,)
+
+    @cached_property
+    def shot_arrays(self) -> PlanArrays:
+        """The shots as the sequence alignment and the offset vote read them (one KD-tree)."""
+        return PlanArrays(self.q, self.pitch, self.wp_pitch_tol_deg[self.shot_wp], self.sortie, self.t_plan,
+                          cKDTree(self.q))
 
 
 def plan_tolerances(stations: pd.DataFrame) -> pd.DataFrame:
@@ -388,15 +393,10 @@ def _without_constant_offset(p: np.ndarray, pitch: np.ndarray, order: np.ndarray
     wh, wv = _white_noise(p[order], tol)
     if max(wh, wv) > 0.25 * tol:
         return p
-    pa = _plan_arrays(plan)
-    cands = offset_candidates(p, pitch, pa, sd_h=max(3 * wh, 0.1), sd_v=max(3 * wv, 0.1))
-    zero = next(c for c in cands if not np.any(c.offset_m))
-    best = cands[0]
-    if not np.any(best.offset_m) or best.score - zero.score <= params.offset_margin:
+    b = constant_offset(p, pitch, _plan_arrays(plan), sd_h=max(3 * wh, 0.1), sd_v=max(3 * wv, 0.1),
+                        margin=params.offset_margin, checks=checks)
+    if b is None:
         return p
-    b = best.offset_m
-    checks.append(("constant offset", len(p), f"flown minus planned (local x, y, z) {b[0]:+.2f}, {b[1]:+.2f}, "
-                   f"{b[2]:+.2f} m removed (log-likelihood +{best.score - zero.score:.0f} over none)"))
     log.info("join: a constant offset of %.2f m removed from the flight", float(np.linalg.norm(b)))
     return p - b
 

@@ -19,9 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 from scipy.ndimage import median_filter
-from scipy.spatial import cKDTree
 
-from .bias import offset_candidates
+from .bias import constant_offset
 from .aliases import SHIFTS, Lattice
 from .hmm import Clock, Costs, Noise, PlanArrays, align_segment, path_log_likelihood
 
@@ -203,8 +202,8 @@ def _fit_noise(ps: np.ndarray, shot: np.ndarray, sure: np.ndarray, plan: _Plan, 
 
 
 def _plan_arrays(plan: _Plan) -> PlanArrays:
-    return PlanArrays(plan.q, plan.pitch, plan.wp_pitch_tol_deg[plan.shot_wp], plan.sortie, plan.t_plan,
-                      cKDTree(plan.q))
+    """The plan's shots as the alignment reads them (built once per plan)."""
+    return plan.shot_arrays
 
 
 def _run(ps, pits, ts, rels, segs, pa, nz, ck, costs, gate) -> tuple[np.ndarray, np.ndarray, list, float]:
@@ -254,14 +253,9 @@ def _match_sequence(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, order: np.n
                tau_v_s=None if baro is not None else 4.0 * params.drift_time_s)
     # a constant offset of the whole flight (wrong take-off height, base station, datum)
     near_h = _horizontal_spread(ps, pa)
-    cands = offset_candidates(ps, pits, pa, sd_h=max(3 * wh, near_h, 0.15), sd_v=max(3 * wv, 0.15), seed=0)
-    zero = next(c for c in cands if not np.any(c.offset_m))
-    best = cands[0]
-    if np.any(best.offset_m) and best.score - zero.score > params.offset_margin:
-        b = best.offset_m
-        checks.append(("constant offset", n, "flown minus planned (local x, y, z) "
-                       f"{b[0]:+.2f}, {b[1]:+.2f}, {b[2]:+.2f} m removed (log-likelihood +{best.score - zero.score:.0f} "
-                       "over none)"))
+    b = constant_offset(ps, pits, pa, sd_h=max(3 * wh, near_h, 0.15), sd_v=max(3 * wv, 0.15),
+                        margin=params.offset_margin, checks=checks)
+    if b is not None:
         ps = ps - b
     ck = _initial_clock(ts, plan, params, photo_s) if timed else None
     costs = Costs(miss=math.log(params.miss_rate), extra=math.log(params.extra_rate), start=-5.0, jump=-25.0,
@@ -335,8 +329,8 @@ def _match_sequence(p: np.ndarray, pitch: np.ndarray, t: np.ndarray, order: np.n
             pc[seg] = ps[seg] - np.column_stack([np.interp(seg, m, sm[:, c]) for c in range(3)])
     p_corr[order] = pc
     out["p_corr"] = p_corr
-    _place_extras(p_corr, pitch, res_all, conf, order, plan, params, out, same_spot_m=spot)
-    _mark_reflights(res_all, ts, order, segs, out, alias_all)
+    _place_extras(p_corr, pitch, res_all, order, plan, params, out, same_spot_m=spot)
+    _mark_reflights(res_all, order, segs, out, alias_all)
 
 
 def _join_pauses(segs: list, shot: np.ndarray, prob: np.ndarray, plan: _Plan, params: JoinParams) -> list:
@@ -414,6 +408,14 @@ def _alias_doubt(ps, pits, ts, rels, segs, shot, plan: _Plan, pa: PlanArrays, nz
     return doubt, alias
 
 
+def _same_spot(pa: np.ndarray, pb: np.ndarray, pitch_a: float, pitch_b: float, spot_m: float) -> bool:
+    """Two exposures from one spot at one pitch (within ``spot_m`` and 3 degrees; a missing
+    pitch does not tell them apart)."""
+    if not np.linalg.norm(pa - pb) <= spot_m:
+        return False
+    return not (math.isfinite(pitch_a) and math.isfinite(pitch_b)) or abs(pitch_a - pitch_b) < 3.0
+
+
 def _merge_twins(shot: np.ndarray, prob: np.ndarray, top: list, segs: list, min_conf: float, ps: np.ndarray,
                  pits: np.ndarray, same_spot_m: float) -> dict[int, int]:
     """Two images in a row on one spot, at one pitch, share the posterior of its shot between them
@@ -426,9 +428,7 @@ def _merge_twins(shot: np.ndarray, prob: np.ndarray, top: list, segs: list, min_
         for a, b in zip(seg[:-1], seg[1:]):
             if a in twins or b in twins or (prob[a] >= min_conf and prob[b] >= min_conf):
                 continue
-            if not np.linalg.norm(ps[a] - ps[b]) <= same_spot_m:  # twins stand on one spot
-                continue
-            if math.isfinite(pits[a]) and math.isfinite(pits[b]) and abs(pits[a] - pits[b]) >= 3.0:
+            if not _same_spot(ps[a], ps[b], pits[a], pits[b], same_spot_m):  # twins stand on one spot
                 continue
             pa, pb = dict(top[a]), dict(top[b])
             common = set(pa) & set(pb)
@@ -445,7 +445,7 @@ def _merge_twins(shot: np.ndarray, prob: np.ndarray, top: list, segs: list, min_
     return twins
 
 
-def _place_extras(p_corr: np.ndarray, pitch: np.ndarray, res_all: np.ndarray, conf: np.ndarray, order: np.ndarray,
+def _place_extras(p_corr: np.ndarray, pitch: np.ndarray, res_all: np.ndarray, order: np.ndarray,
                   plan: _Plan, params: JoinParams, out: dict, same_spot_m: float = 0.5) -> None:
     """Images the alignment left out: a second shot of the shot matched next to it in time,
     taken from the same spot (within ``same_spot_m`` of that image, at its pitch:
@@ -466,8 +466,7 @@ def _place_extras(p_corr: np.ndarray, pitch: np.ndarray, res_all: np.ndarray, co
         for rr in (rank[i] - 1, rank[i] + 1):
             if 0 <= rr < n and out["status"][order[rr]] == "matched":
                 k = order[rr]
-                same_pitch = not (math.isfinite(pitch[i]) and math.isfinite(pitch[k])) or abs(pitch[i] - pitch[k]) < 3.0
-                if np.linalg.norm(p_corr[i] - p_corr[k]) <= same_spot_m and same_pitch:
+                if _same_spot(p_corr[i], p_corr[k], pitch[i], pitch[k], same_spot_m):
                     near_shots[i].add(int(out["shot"][k]))
     for i in ex:
         near = plan.tree.query_ball_point(p_corr[i], r=float(plan.wp_tol_m.max()))
@@ -498,7 +497,7 @@ def _place_extras(p_corr: np.ndarray, pitch: np.ndarray, res_all: np.ndarray, co
             out["note"][i].append("no planned waypoint within tolerance after offset removal")
 
 
-def _mark_reflights(res_all: np.ndarray, ts: np.ndarray, order: np.ndarray, segs: list, out: dict,
+def _mark_reflights(res_all: np.ndarray, order: np.ndarray, segs: list, out: dict,
                     alias_all: np.ndarray, min_run: int = 6) -> None:
     """A shot matched in two segments: where the later segment matches a run of at least
     ``min_run`` images in a row to shots already taken (a ring or waypoints flown again),

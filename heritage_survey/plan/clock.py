@@ -134,12 +134,16 @@ def planned_times(stations: pd.DataFrame, route: RouteParams) -> PlannedTimes:
         The speeds and times (:class:`~heritage_survey.plan.route.RouteParams`).
     """
     step, sortie, _, _ = _steps(stations, route)
-    n = len(step)
-    if not n:
-        return PlannedTimes(step, sortie)
+    return PlannedTimes(_from_sortie_start(step, sortie), sortie)
+
+
+def _from_sortie_start(step: np.ndarray, sortie: np.ndarray) -> np.ndarray:
+    """Cumulative steps, restarted at each sortie's first row."""
+    if not len(step):
+        return step
     t = np.cumsum(step)
     first = np.r_[True, sortie[1:] != sortie[:-1]]
-    return PlannedTimes(t - np.maximum.accumulate(np.where(first, t, -np.inf)), sortie)
+    return t - np.maximum.accumulate(np.where(first, t, -np.inf))
 
 
 def _sortie_bounds(sortie: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -164,7 +168,7 @@ def sortie_times_s(stations: pd.DataFrame, route: RouteParams) -> pd.Series:
     if not len(step):
         return pd.Series([], dtype=float, name="time_s")
     first, last = _sortie_bounds(sortie)
-    rel = planned_times(stations, route).time_s
+    rel = _from_sortie_start(step, sortie)
     takeoff = np.asarray(route.takeoff_xyz_m, dtype=float)
     t = (leg_time_s(route, takeoff, xyz[first], False) + route.hover_s + rel[last]
          + np.where(photo[last], route.photo_s, 0.0) + leg_time_s(route, xyz[last], takeoff, False))
@@ -192,10 +196,10 @@ def flight_times(stations: pd.DataFrame, route: RouteParams, *, battery_change_s
     if photo_s is not None:
         route = replace(route, photo_s=photo_s)
     T = np.asarray(route.takeoff_xyz_m if takeoff_xyz_m is None else takeoff_xyz_m, dtype=float)
-    rel, sortie = planned_times(stations, route)
+    step, sortie, xyz, photo = _steps(stations, route)
+    rel = _from_sortie_start(step, sortie)
     if not len(rel):
         return rel
-    _, _, xyz, photo = _steps(stations, route)
     first, last = _sortie_bounds(sortie)
     start = np.empty(len(first))
     start[0] = leg_time_s(route, T, xyz[first[0]], False)
